@@ -1,0 +1,221 @@
+"""Frames, quaternions, rotation matrices and Euler angles: the only module that converts frames.
+
+Conventions (as MAVLink's ATTITUDE_QUATERNION and SET_ATTITUDE_TARGET):
+
+* World frame: local NED (x north, y east, z down). Height is ``h = -z``.
+* Body frame: FRD (x forward, y right, z down).
+* Quaternions: Hamilton product, scalar first ``(w, x, y, z)``. The attitude quaternion
+  ``q_ned_to_frd`` is the rotation that carries the NED frame onto the body FRD frame. Its
+  rotation matrix ``R = rotation_frd_to_ned(q)`` maps body vectors into NED,
+  ``v_ned = R @ v_frd``, which is the paper's ``R_bi`` in eq. 5 (the body-to-inertial
+  rotation whose third column gives the thrust direction).
+* Euler angles: roll ``phi``, pitch ``theta``, yaw ``psi`` in the aerospace Z-Y-X order of the
+  paper's eq. 3: ``R = Rz(psi) @ Ry(theta) @ Rx(phi)``.
+
+Every function accepts arrays with leading batch dimensions (quaternions ``(..., 4)``, vectors
+``(..., 3)``, matrices ``(..., 3, 3)``) and does not loop in Python.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+Array = NDArray[np.float64]
+
+IDENTITY_QUAT: Array = np.array([1.0, 0.0, 0.0, 0.0])
+
+
+def quat_multiply(p: ArrayLike, q: ArrayLike) -> Array:
+    """Hamilton product ``p ⊗ q`` of scalar-first quaternions."""
+    p = np.asarray(p, dtype=float)
+    q = np.asarray(q, dtype=float)
+    pw, px, py, pz = p[..., 0], p[..., 1], p[..., 2], p[..., 3]
+    qw, qx, qy, qz = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.stack(
+        [
+            pw * qw - px * qx - py * qy - pz * qz,
+            pw * qx + px * qw + py * qz - pz * qy,
+            pw * qy - px * qz + py * qw + pz * qx,
+            pw * qz + px * qy - py * qx + pz * qw,
+        ],
+        axis=-1,
+    )
+
+
+def quat_conjugate(q: ArrayLike) -> Array:
+    """Conjugate (the inverse, for a unit quaternion)."""
+    q = np.asarray(q, dtype=float)
+    return q * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def quat_normalize(q: ArrayLike) -> Array:
+    """Unit quaternion with a non-negative scalar part (the canonical one of ``±q``)."""
+    q = np.asarray(q, dtype=float)
+    n = np.linalg.norm(q, axis=-1, keepdims=True)
+    q = q / n
+    return np.where(q[..., :1] < 0.0, -q, q)
+
+
+def quat_from_axis_angle(axis: ArrayLike, angle_rad: ArrayLike) -> Array:
+    """Quaternion of a rotation by ``angle_rad`` about the unit vector ``axis``."""
+    axis = np.asarray(axis, dtype=float)
+    axis = axis / np.linalg.norm(axis, axis=-1, keepdims=True)
+    half = 0.5 * np.asarray(angle_rad, dtype=float)[..., None]
+    return np.concatenate([np.cos(half), np.sin(half) * axis], axis=-1)
+
+
+def quat_from_rotvec(rotvec: ArrayLike) -> Array:
+    """Quaternion of the rotation vector ``rotvec`` (axis times angle, rad); exact near zero."""
+    rv = np.asarray(rotvec, dtype=float)
+    angle = np.linalg.norm(rv, axis=-1, keepdims=True)
+    half = 0.5 * angle
+    # sin(half)/angle with its Taylor series near 0
+    small = angle < 1e-8
+    k = np.where(small, 0.5 - angle**2 / 48.0, np.sin(half) / np.where(small, 1.0, angle))
+    return np.concatenate([np.cos(half), k * rv], axis=-1)
+
+
+def rotvec_from_quat(q: ArrayLike) -> Array:
+    """Rotation vector (axis times angle in [0, pi], rad) of a quaternion (shortest rotation)."""
+    q = quat_normalize(q)
+    v = q[..., 1:]
+    s = np.linalg.norm(v, axis=-1, keepdims=True)
+    angle = 2.0 * np.arctan2(s, q[..., :1])
+    small = s < 1e-8
+    k = np.where(small, 2.0 / np.where(q[..., :1] == 0, 1.0, q[..., :1]), angle / np.where(small, 1.0, s))
+    return k * v
+
+
+def rotation_frd_to_ned(q_ned_to_frd: ArrayLike) -> Array:
+    """Rotation matrix ``R`` with ``v_ned = R @ v_frd`` for the attitude ``q_ned_to_frd``."""
+    q = np.asarray(q_ned_to_frd, dtype=float)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    r = np.empty(q.shape[:-1] + (3, 3))
+    r[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    r[..., 0, 1] = 2 * (x * y - w * z)
+    r[..., 0, 2] = 2 * (x * z + w * y)
+    r[..., 1, 0] = 2 * (x * y + w * z)
+    r[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    r[..., 1, 2] = 2 * (y * z - w * x)
+    r[..., 2, 0] = 2 * (x * z - w * y)
+    r[..., 2, 1] = 2 * (y * z + w * x)
+    r[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return r
+
+
+def quat_from_rotation(r_frd_to_ned: ArrayLike) -> Array:
+    """Attitude quaternion ``q_ned_to_frd`` of a rotation matrix (inverse of
+    :func:`rotation_frd_to_ned`), by Shepperd's method, vectorised."""
+    r = np.asarray(r_frd_to_ned, dtype=float)
+    m00, m11, m22 = r[..., 0, 0], r[..., 1, 1], r[..., 2, 2]
+    trace = m00 + m11 + m22
+    cands = np.stack(
+        [
+            np.stack([1 + trace, r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]], -1),
+            np.stack([r[..., 2, 1] - r[..., 1, 2], 1 + m00 - m11 - m22, r[..., 0, 1] + r[..., 1, 0], r[..., 0, 2] + r[..., 2, 0]], -1),
+            np.stack([r[..., 0, 2] - r[..., 2, 0], r[..., 0, 1] + r[..., 1, 0], 1 - m00 + m11 - m22, r[..., 1, 2] + r[..., 2, 1]], -1),
+            np.stack([r[..., 1, 0] - r[..., 0, 1], r[..., 0, 2] + r[..., 2, 0], r[..., 1, 2] + r[..., 2, 1], 1 - m00 - m11 + m22], -1),
+        ],
+        axis=-2,
+    )
+    diag = np.stack([trace, m00, m11, m22], axis=-1)
+    best = np.argmax(diag, axis=-1)
+    q = np.take_along_axis(cands, best[..., None, None], axis=-2)[..., 0, :]
+    return quat_normalize(q)
+
+
+def quat_from_euler(roll_rad: ArrayLike, pitch_rad: ArrayLike, yaw_rad: ArrayLike) -> Array:
+    """``q_ned_to_frd`` from Z-Y-X Euler angles (paper eq. 3 order)."""
+    cr, sr = np.cos(0.5 * np.asarray(roll_rad, float)), np.sin(0.5 * np.asarray(roll_rad, float))
+    cp, sp = np.cos(0.5 * np.asarray(pitch_rad, float)), np.sin(0.5 * np.asarray(pitch_rad, float))
+    cy, sy = np.cos(0.5 * np.asarray(yaw_rad, float)), np.sin(0.5 * np.asarray(yaw_rad, float))
+    return np.stack(
+        [
+            cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+        ],
+        axis=-1,
+    )
+
+
+def euler_from_quat(q_ned_to_frd: ArrayLike) -> tuple[Array, Array, Array]:
+    """Z-Y-X Euler angles ``(roll, pitch, yaw)`` in rad of an attitude quaternion.
+
+    Pitch is in [-pi/2, pi/2]; at the gimbal lock the split between roll and yaw is arbitrary.
+    """
+    q = np.asarray(q_ned_to_frd, dtype=float)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+def frd_to_ned(q_ned_to_frd: ArrayLike, v_frd: ArrayLike) -> Array:
+    """Express a body-FRD vector in NED."""
+    r = rotation_frd_to_ned(q_ned_to_frd)
+    return np.einsum("...ij,...j->...i", r, np.asarray(v_frd, dtype=float))
+
+
+def ned_to_frd(q_ned_to_frd: ArrayLike, v_ned: ArrayLike) -> Array:
+    """Express a NED vector in body FRD."""
+    r = rotation_frd_to_ned(q_ned_to_frd)
+    return np.einsum("...ji,...j->...i", r, np.asarray(v_ned, dtype=float))
+
+
+def quat_derivative(q_ned_to_frd: ArrayLike, omega_frd_rad_s: ArrayLike) -> Array:
+    """Time derivative ``q_dot = 0.5 q ⊗ (0, omega)`` for body rates ``omega`` in FRD."""
+    omega = np.asarray(omega_frd_rad_s, dtype=float)
+    omega_q = np.concatenate([np.zeros(omega.shape[:-1] + (1,)), omega], axis=-1)
+    return 0.5 * quat_multiply(q_ned_to_frd, omega_q)
+
+
+def euler_rates_from_body_rates(roll_rad: ArrayLike, pitch_rad: ArrayLike, omega_frd_rad_s: ArrayLike) -> Array:
+    """Paper eq. 3: ``(phi_dot, theta_dot, psi_dot)`` from body rates ``(p, q, r)``."""
+    phi = np.asarray(roll_rad, float)
+    th = np.asarray(pitch_rad, float)
+    w = np.asarray(omega_frd_rad_s, float)
+    p, q, r = w[..., 0], w[..., 1], w[..., 2]
+    sphi, cphi, tth, cth = np.sin(phi), np.cos(phi), np.tan(th), np.cos(th)
+    return np.stack(
+        [p + tth * (sphi * q + cphi * r), cphi * q - sphi * r, (sphi * q + cphi * r) / cth], axis=-1
+    )
+
+
+def body_rates_from_euler_rates(roll_rad: ArrayLike, pitch_rad: ArrayLike, euler_rates_rad_s: ArrayLike) -> Array:
+    """Inverse of eq. 3: body rates ``(p, q, r)`` from ``(phi_dot, theta_dot, psi_dot)``."""
+    phi = np.asarray(roll_rad, float)
+    th = np.asarray(pitch_rad, float)
+    e = np.asarray(euler_rates_rad_s, float)
+    dphi, dth, dpsi = e[..., 0], e[..., 1], e[..., 2]
+    sphi, cphi, sth, cth = np.sin(phi), np.cos(phi), np.sin(th), np.cos(th)
+    return np.stack(
+        [dphi - sth * dpsi, cphi * dth + sphi * cth * dpsi, -sphi * dth + cphi * cth * dpsi], axis=-1
+    )
+
+
+def tilt_cosine(q_ned_to_frd: ArrayLike) -> Array:
+    """``cos(phi) cos(theta)``: the vertical component of the body z axis (paper eq. 5-6)."""
+    q = np.asarray(q_ned_to_frd, dtype=float)
+    x, y = q[..., 1], q[..., 2]
+    return 1 - 2 * (x * x + y * y)
+
+
+def attitude_error_rotvec(q_ned_to_frd: ArrayLike, q_setpoint_ned_to_frd: ArrayLike) -> Array:
+    """Rotation vector, in body FRD, that carries the current attitude onto the setpoint:
+    ``q_err = conj(q) ⊗ q_sp`` taken the short way round."""
+    q_err = quat_multiply(quat_conjugate(q_ned_to_frd), q_setpoint_ned_to_frd)
+    return rotvec_from_quat(q_err)
+
+
+def yaw_of(q_ned_to_frd: ArrayLike) -> Array:
+    """Yaw (heading) of an attitude quaternion, rad."""
+    return euler_from_quat(q_ned_to_frd)[2]
+
+
+def height_m_from_z_ned_m(z_ned_m: ArrayLike) -> Array:
+    """Height (up) from the NED z coordinate (down): ``h = -z``."""
+    return -np.asarray(z_ned_m, dtype=float)
