@@ -1,0 +1,276 @@
+"""``sitl-bridge``: the simulated PX4 / ArduPilot vehicle and its ship, on MAVLink 2 over UDP.
+
+Defaults that work: ``sitl-bridge`` alone simulates the paper's vehicle hovering at (1, 1, -10)
+in AUTO.LOITER over the paper's sea (state 6 at 30 kt) with the 15.4 m/s wind, as PX4 on its
+offboard port: it sends to ``udp 127.0.0.1:14540`` (the companion listens there with
+``udpin:127.0.0.1:14540``) in real time until stopped with Ctrl-C / SIGTERM.
+
+Bad options print one line on stderr and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import signal
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+from companion.constants import KNOT_M_S
+from companion.errors import ConfigError, LinkError
+from sitl_bridge.record import RecordError
+
+log = logging.getLogger("sitl_bridge")
+
+PROG = "sitl-bridge"
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (no usage dump) and exit status 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+    return v
+
+
+def _int(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+
+
+def _triple(text: str) -> tuple[float, float, float]:
+    parts = text.split(",")
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected three numbers N,E,D (m)")
+    return tuple(_float(p) for p in parts)  # type: ignore[return-value]
+
+
+class _Formatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows a default only where there is one and the help does not already say it."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if action.default is None or "default" in text or action.default is argparse.SUPPRESS:
+            return text
+        return super()._get_help_string(action) or text
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog=PROG,
+        description="Simulated quadrotor with a PX4 or ArduPilot persona and a ship broadcasting "
+                    "its landing pad, on MAVLink 2 over UDP (docs/mavlink.md, docs/world.md).",
+        formatter_class=_Formatter,
+    )
+    g = p.add_argument_group("autopilot and links")
+    g.add_argument("--autopilot-type", choices=("px4", "ardupilot"), default="px4",
+                   help="firmware persona: HEARTBEAT autopilot id, modes, parameters, streams, "
+                        "thrust mapping, failsafes")
+    g.add_argument("--url", default="udpout:127.0.0.1:14540",
+                   help="MAVLink link: udpout:HOST:PORT sends to the companion (PX4 SITL's offboard "
+                        "port 14540), udpin:HOST:PORT binds and answers the peers it hears")
+    g.add_argument("--ship-url", default=None,
+                   help="a separate link for the ship system (default: the ship shares --url)")
+    g.add_argument("--sysid", type=_int, default=1, help="the vehicle's (autopilot's) system id")
+    g.add_argument("--ship-sysid", type=_int, default=2, help="the ship's system id (component 1)")
+    g.add_argument("--ship-rate-hz", type=_float, default=50.0,
+                   help="rate of the ship's deck ODOMETRY")
+    g.add_argument("--autopilot-rate-hz", type=_float, default=100.0,
+                   help="rate of the persona's update (mode logic, failsafes, land detector); "
+                        "setpoints and commands are also applied as they arrive")
+    g.add_argument("--outer-rate-hz", type=_float, default=50.0,
+                   help="rate of the autopilot's own position / climb-rate loops (hold, land, "
+                        "ArduPilot's thrust as climb rate)")
+    c = p.add_argument_group("clock")
+    c.add_argument("--clock", choices=("realtime", "speedup", "lockstep", "selfstep"),
+                   default="realtime",
+                   help="realtime: wall clock; speedup: --speedup times the wall clock; lockstep: "
+                        "advance a telemetry frame only when the setpoint for the last "
+                        "LOCAL_POSITION_NED has arrived (or after --lockstep-timeout); selfstep: "
+                        "as fast as possible, never waits (benchmark)")
+    c.add_argument("--speedup", type=_float, default=1.0,
+                   help="pacing factor of --clock speedup, and of lockstep while no setpoint "
+                        "stream has begun or after 3 timeouts in a row")
+    c.add_argument("--lockstep-timeout", type=_float, default=0.2,
+                   help="longest wait for a frame's setpoint in lockstep (s, wall)")
+    c.add_argument("--duration", type=_float, default=None,
+                   help="stop after this much simulated time (s) (default: run until stopped)")
+    w = p.add_argument_group("world")
+    w.add_argument("--vehicle", default=None,
+                   help="vehicle parameter YAML (default: the paper's Table I vehicle)")
+    w.add_argument("--physics-rate-hz", type=_float, default=1000.0, help="physics rate")
+    w.add_argument("--seed", type=_int, default=0, help="seed of the sea, the wind and the noise")
+    w.add_argument("--sea-state", default="paper",
+                   help="'paper' (sea state 6 at 30 kt, fully developed) or a WMO code 0-8")
+    w.add_argument("--wind-kt", type=_float, default=None,
+                   help="mean wind (kt) (default: the paper's 15.4 m/s, 29.9 kt)")
+    w.add_argument("--wind-from-deg", type=_float, default=0.0,
+                   help="where the wind comes from, clockwise from north (deg)")
+    w.add_argument("--deck", choices=("sines", "stochastic"), default="sines",
+                   help="deck heave: the sum of sines of eq. 32, or the stochastic deck (IV.D)")
+    w.add_argument("--start", choices=("airborne", "landed"), default="airborne",
+                   help="airborne: armed, hovering at --initial-pos in the hold mode; landed: "
+                        "disarmed on the pad")
+    w.add_argument("--initial-pos", type=_triple, default=(1.0, 1.0, -10.0),
+                   help="start position N,E,D in the local NED frame (m)")
+    o = p.add_argument_group("output")
+    o.add_argument("--record", default=None, metavar="DIR",
+                   help="write the ground-truth record of the run (sitl_bridge.record: a "
+                        "directory with record.npz, record.json, events.jsonl) (default: none)")
+    o.add_argument("--log-level", choices=("debug", "info", "warning", "error"), default="info",
+                   help="logging level (stderr)")
+    return p
+
+
+def build(args: argparse.Namespace, links: dict[str, Any] | None = None) -> tuple[Any, Any]:
+    """(server, world) from parsed options; raises ConfigError on a bad value (no I/O yet).
+
+    ``links`` replaces the UDP links of ``--url`` / ``--ship-url`` (``{"autopilot": Link,
+    "ship": Link}``, see :class:`sitl_bridge.server.Link`): a fault injector or a test harness."""
+    from companion.params import load_vehicle
+    from sitl_bridge.clock import ClockConfig, ClockMode, SimClock
+    from sitl_bridge.personas import AutopilotType
+    from sitl_bridge.sea import paper_sea, sea_state
+    from sitl_bridge.server import ServerConfig, SitlServer, WorldPlant
+    from sitl_bridge.world import World, WorldConfig
+
+    vehicle = load_vehicle(args.vehicle)
+    if str(args.sea_state).lower() == "paper":
+        sea = paper_sea()
+    else:
+        try:
+            code = int(args.sea_state)
+        except ValueError:
+            raise ConfigError(f"--sea-state {args.sea_state!r}: expected 'paper' or a WMO code 0-8") from None
+        try:
+            sea = sea_state(code)
+        except ValueError as exc:
+            raise ConfigError(f"--sea-state {args.sea_state!r}: {exc}") from None
+    if args.wind_kt is not None and args.wind_kt < 0:
+        raise ConfigError(f"--wind-kt {args.wind_kt!r}: expected a speed >= 0 (kt)")
+    if args.seed < 0:
+        raise ConfigError(f"--seed {args.seed!r}: expected an integer >= 0")
+    kw: dict[str, Any] = {}
+    if args.wind_kt is not None:
+        kw["wind_mean_m_s"] = args.wind_kt * KNOT_M_S
+    try:
+        wcfg = WorldConfig(vehicle=vehicle, physics_rate_hz=args.physics_rate_hz, sea=sea,
+                           deck_mode=args.deck, wind_direction_from_rad=math.radians(args.wind_from_deg),
+                           initial_pos_ned_m=tuple(args.initial_pos),
+                           start="hover" if args.start == "airborne" else "landed",
+                           seed=args.seed, **kw)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    steps = 1e6 / args.physics_rate_hz
+    if abs(steps - round(steps)) > 1e-9:
+        raise ConfigError(f"--physics-rate-hz {args.physics_rate_hz!r}: expected a rate whose step is "
+                          "a whole number of microseconds (e.g. 500, 1000, 2000)")
+    scfg = ServerConfig(autopilot=AutopilotType.parse(args.autopilot_type), url=args.url,
+                        ship_url=args.ship_url, sysid=args.sysid, ship_sysid=args.ship_sysid,
+                        ship_odometry_rate_hz=args.ship_rate_hz,
+                        autopilot_rate_hz=args.autopilot_rate_hz,
+                        start_airborne=args.start == "airborne")
+    ccfg = ClockConfig(mode=ClockMode.parse(args.clock), speedup=args.speedup,
+                       lockstep_timeout_s=args.lockstep_timeout, duration_s=args.duration)
+    world = World(wcfg)
+    plant = WorldPlant(world, outer_rate_hz=args.outer_rate_hz)
+    recorder = _make_recorder(args.record, world, scfg, args) if args.record else None
+    server = SitlServer(scfg, plant, vehicle, clock=SimClock(ccfg), links=links, recorder=recorder)
+    return server, world
+
+
+class ServerRecord:
+    """The server's recorder hook on :class:`sitl_bridge.record.GroundTruthRecorder`.
+
+    Every control period (``period_s``, on the simulation-time grid) it records the world (the
+    state now and the inner setpoint held until now) with the autopilot's view as extras:
+    ``extra_ap_custom_mode``, ``extra_ap_armed``, ``extra_ap_landed_state`` (the persona's land
+    detector), ``extra_ap_failsafe``, ``extra_sp_time_boot_ms``, ``extra_sp_thrust`` (the last
+    SET_ATTITUDE_TARGET's ``thrust`` as sent, NaN before the first) and ``extra_sp_q``.
+    """
+
+    def __init__(self, recorder: Any, period_s: float) -> None:
+        self.recorder = recorder
+        self.period_us = max(1, int(round(period_s * 1e6)))
+        self._next_us = 0
+
+    def sample(self, time_s: float, server: Any) -> None:
+        t_us = int(round(time_s * 1e6))
+        if t_us < self._next_us:
+            return
+        self._next_us = (t_us // self.period_us + 1) * self.period_us
+        p = server.persona
+        sp = p.last_setpoint
+        self.recorder.sample(extra={
+            "ap_custom_mode": p.custom_mode, "ap_armed": p.armed, "ap_landed_state": p.landed_state,
+            "ap_failsafe": p.in_failsafe,
+            "sp_time_boot_ms": -1 if sp is None else sp.time_boot_ms,
+            "sp_thrust": math.nan if sp is None else sp.thrust,
+            "sp_q": (math.nan,) * 4 if sp is None else sp.q,
+        })
+
+    def close(self) -> None:
+        self.recorder.close()
+
+
+def _make_recorder(path: str, world: Any, scfg: Any, args: argparse.Namespace) -> ServerRecord:
+    """The ground-truth record of the run (a directory, see :mod:`sitl_bridge.record`)."""
+    from sitl_bridge.record import GroundTruthRecorder
+
+    meta = {"sitl_bridge": {"autopilot": scfg.autopilot.value, "sysid": scfg.sysid,
+                            "ship_sysid": scfg.ship_sysid, "url": scfg.url, "ship_url": scfg.ship_url,
+                            "clock": args.clock, "speedup": args.speedup, "seed": args.seed,
+                            "sea_state": str(args.sea_state), "argv": sys.argv[1:]}}
+    rec = GroundTruthRecorder(path, world, metadata=meta)
+    return ServerRecord(rec, 1.0 / args.autopilot_rate_hz)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the simulator; 0 on a normal stop, 2 on bad input (one line on stderr)."""
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a usage error (2, one line already printed)
+        return int(exc.code or 0)
+    logging.basicConfig(level=getattr(logging, args.log_level.upper()),
+                        format="%(asctime)s %(levelname)s %(name)s: %(message)s", stream=sys.stderr)
+    try:
+        server, _world = build(args)
+        server.open()
+        if server.recorder is not None:
+            server.recorder.recorder.open()
+    except (ConfigError, LinkError, RecordError) as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+
+    def _stop(signum: int, _frame: Any) -> None:
+        log.info("signal %d: stopping", signum)
+        server.request_stop()
+
+    old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        stats = server.run()
+    finally:
+        server.close()  # flushes and closes the record
+        for s, h in old.items():
+            signal.signal(s, h)
+    rejected = {k: v for k, v in stats.items() if k.startswith(("rx_bad", "rx_unknown", "rx_mavlink1",
+                                                                 "rx_truncated", "setpoint_rejected"))}
+    log.info("stopped at t=%.3f s simulated; rejected input: %s", server.time_s, rejected or "none")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
