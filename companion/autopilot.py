@@ -1,0 +1,141 @@
+"""What differs between PX4 and ArduPilot on the wire (see ../shared/docs/flight-stacks.md).
+
+No pymavlink here: the numbers are MAVLink's and the stacks' own, written out, so that the
+numeric core (:mod:`companion.control.thrust`) can use :class:`AutopilotKind` without importing
+pymavlink.
+
+=====================  =================================  ==================================
+                       PX4                                ArduPilot copter
+=====================  =================================  ==================================
+HEARTBEAT.autopilot    12 (MAV_AUTOPILOT_PX4)             3 (MAV_AUTOPILOT_ARDUPILOTMEGA)
+offboard mode          DO_SET_MODE p1 = 1, p2 = 6         DO_SET_MODE p1 = 1, p2 = 20
+                       (OFFBOARD main mode)               (GUIDED_NOGPS)
+custom_mode in HB      main << 16 | sub << 24             the mode number
+hold mode              AUTO.LOITER (4 << 16 | 3 << 24)    LOITER (5)
+thrust field           normalized thrust, passed through  throttle with GUID_OPTIONS = 8,
+                                                          angle boost divides by the tilt
+hover parameter        MPC_THR_HOVER                      MOT_THST_HOVER
+setpoint before mode   stream >= 2 Hz for ~1 s first      not required
+type_mask              any; 7 = rates ignored             7 or 0 only
+yaw                    absolute heading in q              absolute heading in q
+=====================  =================================  ==================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+from companion.errors import ConfigError
+
+MAV_AUTOPILOT_ARDUPILOTMEGA = 3
+MAV_AUTOPILOT_PX4 = 12
+MAV_AUTOPILOT_INVALID = 8
+MAV_MODE_FLAG_SAFETY_ARMED = 128
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+
+PX4_MAIN_MODE_AUTO = 4
+PX4_MAIN_MODE_OFFBOARD = 6
+PX4_SUB_MODE_AUTO_LOITER = 3
+PX4_SUB_MODE_AUTO_LAND = 6
+
+ARDUPILOT_MODE_GUIDED = 4
+ARDUPILOT_MODE_LOITER = 5
+ARDUPILOT_MODE_LAND = 9
+ARDUPILOT_MODE_GUIDED_NOGPS = 20
+
+ARDUPILOT_GUID_OPTIONS_THRUST = 8
+"""GUID_OPTIONS bit 3: SET_ATTITUDE_TARGET.thrust is a thrust (throttle), not a climb rate."""
+
+TYPE_MASK_IGNORE_BODY_RATES = 7
+TYPE_MASK_USE_BODY_RATES = 0
+
+
+class AutopilotKind(Enum):
+    """The flight stack on the other end of the link."""
+
+    PX4 = "px4"
+    ARDUPILOT = "ardupilot"
+
+    @classmethod
+    def from_heartbeat(cls, autopilot_field: int) -> AutopilotKind | None:
+        """From HEARTBEAT.autopilot: 12 PX4, 3 ArduPilot; ``None`` for anything else."""
+        return {MAV_AUTOPILOT_PX4: cls.PX4, MAV_AUTOPILOT_ARDUPILOTMEGA: cls.ARDUPILOT}.get(int(autopilot_field))
+
+    @classmethod
+    def parse(cls, text: str) -> AutopilotKind | None:
+        """``px4`` / ``ardupilot`` -> the kind, ``auto`` -> ``None``; ConfigError otherwise."""
+        t = str(text).strip().lower()
+        if t == "auto":
+            return None
+        for k in cls:
+            if k.value == t:
+                return k
+        raise ConfigError(f"autopilot type {text!r}: expected one of auto, px4, ardupilot")
+
+
+@dataclass(frozen=True)
+class AutopilotProfile:
+    """The per-stack numbers the daemon needs."""
+
+    kind: AutopilotKind
+    offboard_mode_param2: int
+    """``param2`` of MAV_CMD_DO_SET_MODE that enters the companion's mode."""
+    hold_mode_param2: int
+    hold_mode_param3: int
+    hover_param: str
+    """Name of the hover-thrust parameter (normalized 0..1)."""
+    required_param_bits: tuple[tuple[str, int], ...]
+    """Integer parameters whose bits must be set (read, OR-ed in, set and verified) before
+    flying: (name, bits)."""
+    stream_before_engage: bool
+    type_mask: int
+    """SET_ATTITUDE_TARGET type_mask with the body-rate feed-forward."""
+
+    def is_offboard(self, custom_mode: int) -> bool:
+        """True if HEARTBEAT.custom_mode shows the companion's mode (OFFBOARD / GUIDED[_NOGPS])."""
+        cm = int(custom_mode)
+        if self.kind is AutopilotKind.PX4:
+            return (cm >> 16) & 0xFF == PX4_MAIN_MODE_OFFBOARD
+        return cm in (ARDUPILOT_MODE_GUIDED_NOGPS, ARDUPILOT_MODE_GUIDED)
+
+    def mode_name(self, custom_mode: int) -> str:
+        cm = int(custom_mode)
+        if self.kind is AutopilotKind.PX4:
+            main, sub = (cm >> 16) & 0xFF, (cm >> 24) & 0xFF
+            names = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD",
+                     7: "STABILIZED", 8: "RATTITUDE"}
+            subs = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: "LAND"}
+            name = names.get(main, f"main{main}")
+            return f"{name}.{subs.get(sub, sub)}" if main == PX4_MAIN_MODE_AUTO else name
+        names = {0: "STABILIZE", 2: "ALT_HOLD", 3: "AUTO", 4: "GUIDED", 5: "LOITER", 6: "RTL",
+                 9: "LAND", 16: "POSHOLD", 17: "BRAKE", 20: "GUIDED_NOGPS"}
+        return names.get(cm, f"mode{cm}")
+
+
+PX4_PROFILE = AutopilotProfile(
+    kind=AutopilotKind.PX4,
+    offboard_mode_param2=PX4_MAIN_MODE_OFFBOARD,
+    hold_mode_param2=PX4_MAIN_MODE_AUTO,
+    hold_mode_param3=PX4_SUB_MODE_AUTO_LOITER,
+    hover_param="MPC_THR_HOVER",
+    required_param_bits=(),
+    stream_before_engage=True,
+    type_mask=TYPE_MASK_USE_BODY_RATES,
+)
+
+ARDUPILOT_PROFILE = AutopilotProfile(
+    kind=AutopilotKind.ARDUPILOT,
+    offboard_mode_param2=ARDUPILOT_MODE_GUIDED_NOGPS,
+    hold_mode_param2=ARDUPILOT_MODE_LOITER,
+    hold_mode_param3=0,
+    hover_param="MOT_THST_HOVER",
+    required_param_bits=(("GUID_OPTIONS", ARDUPILOT_GUID_OPTIONS_THRUST),),
+    stream_before_engage=False,
+    type_mask=TYPE_MASK_USE_BODY_RATES,
+)
+
+
+def profile_for(kind: AutopilotKind) -> AutopilotProfile:
+    """The :class:`AutopilotProfile` of a stack."""
+    return PX4_PROFILE if kind is AutopilotKind.PX4 else ARDUPILOT_PROFILE

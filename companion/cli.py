@@ -1,0 +1,219 @@
+"""``companion``: the landing daemon's command line.
+
+Defaults land on the bundled simulator (``sitl-bridge`` with its defaults): the PX4 offboard
+link ``udpin:127.0.0.1:14540``, the ship on the same link, the paper's gain file, vehicle
+(Table I) and landing profile (Section IV.B).
+
+Exit status: 0 landed and disarmed; 2 bad option or file (one line on stderr); 3 no usable link
+at start (no HEARTBEAT within ``--link-timeout``, setup refused, a connection that cannot be
+opened); 4 landing not completed (failed in flight, hold, stopped by a signal); 1 internal error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from companion import __version__
+
+DEFAULT_AUTOPILOT_URL = "udpin:127.0.0.1:14540"
+URL_PREFIXES = ("udpin:", "udpout:", "udp:", "udpbcast:", "tcp:", "tcpin:")
+MASS_TOLERANCE = 0.05
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit 2)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        sys.stderr.write(f"companion: error: {message} (see companion --help)\n")
+        raise SystemExit(2)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog="companion",
+        description="Invariant-ellipsoid ship-deck landing over MAVLink (PX4 / ArduPilot companion computer).",
+        epilog="Exit status: 0 landed, 2 bad option or file, 3 no usable link at start, "
+               "4 landing not completed, 1 internal error.",
+    )
+    p.add_argument("--autopilot", metavar="URL", default=DEFAULT_AUTOPILOT_URL,
+                   help=f"autopilot connection (pymavlink string: udpin:, udpout:, tcp:, serial device) [{DEFAULT_AUTOPILOT_URL}]")
+    p.add_argument("--ship", metavar="URL", default=None,
+                   help="ship deck reference connection [default: the autopilot's link]")
+    p.add_argument("--gains", metavar="FILE", default=None, help="gain file [gains/paper_ss6.yaml]")
+    p.add_argument("--vehicle", metavar="FILE", default=None, help="vehicle parameters [companion/data/vehicle_table1.yaml]")
+    p.add_argument("--profile", metavar="FILE", default=None, help="landing profile [companion/data/profile_paper.yaml]")
+    p.add_argument("--autopilot-type", choices=("auto", "px4", "ardupilot"), default="auto",
+                   help="flight stack; auto: from HEARTBEAT.autopilot [auto]")
+    p.add_argument("--log", metavar="DIR", default=None,
+                   help="log directory (companion.tlog, ticks.csv, run.json, companion.log) [./companion-logs/<time>]")
+    p.add_argument("--no-log", action="store_true", help="write no log files")
+    p.add_argument("--signing-key", metavar="FILE", default=None,
+                   help="MAVLink 2 signing key (32 bytes raw or 64 hex digits, mode 600)")
+    p.add_argument("--link-timeout", metavar="S", type=float, default=10.0,
+                   help="seconds to wait for the autopilot's first HEARTBEAT [10]")
+    p.add_argument("--max-time", metavar="S", type=float, default=None,
+                   help="stop (safe setpoint, hold mode) after this many wall seconds")
+    p.add_argument("-v", "--verbose", action="count", default=0, help="more console output (-v info, -vv debug)")
+    p.add_argument("--version", action="version", version=f"companion {__version__}")
+    return p
+
+
+def _check_url(url: str, option: str) -> str:
+    from companion.errors import ConfigError
+
+    if url.startswith(URL_PREFIXES):
+        rest = url.split(":", 1)[1]
+        host, _, port = rest.rpartition(":")
+        if not host or not port.isdigit() or not 0 < int(port) < 65536:
+            raise ConfigError(f"{option} {url!r}: expected HOST:PORT after the scheme, e.g. udpin:127.0.0.1:14540")
+        return url
+    if url.startswith("/dev/") or url.startswith("COM"):
+        return url
+    raise ConfigError(f"{option} {url!r}: expected udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or a serial device")
+
+
+def _setup_logging(verbose: int, log_dir: Path | None) -> None:
+    root = logging.getLogger()
+    root.setLevel(logging.DEBUG)
+    for h in [h for h in root.handlers if getattr(h, "_companion", False)]:
+        root.removeHandler(h)
+        h.close()
+    console = logging.StreamHandler(sys.stderr)
+    console._companion = True  # type: ignore[attr-defined]
+    console.setLevel(logging.WARNING if verbose <= 0 else (logging.INFO if verbose == 1 else logging.DEBUG))
+    console.setFormatter(logging.Formatter("companion: %(levelname)s %(message)s"))
+    root.addHandler(console)
+    if log_dir is not None:
+        fh = logging.FileHandler(log_dir / "companion.log", encoding="utf-8")
+        fh._companion = True  # type: ignore[attr-defined]
+        fh.setLevel(logging.INFO)
+        fh.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+        root.addHandler(fh)
+
+
+def _load(args: argparse.Namespace) -> dict[str, Any]:
+    """Load and cross-check every file; ConfigError (one line) on the first problem."""
+    from companion.autopilot import AutopilotKind
+    from companion.errors import ConfigError
+    from companion.gainfile import default_gain_file_path, load_gain_file
+    from companion.link import load_signing_key
+    from companion.logs import sha256_of
+    from companion.params import DATA_DIR, load_vehicle
+    from companion.profile import PAPER_PROFILE_PATH, load_profile
+
+    if not (math.isfinite(args.link_timeout) and args.link_timeout > 0):
+        raise ConfigError(f"--link-timeout {args.link_timeout!r}: expected a number > 0 (s)")
+    if args.max_time is not None and not (math.isfinite(args.max_time) and args.max_time > 0):
+        raise ConfigError(f"--max-time {args.max_time!r}: expected a number > 0 (s)")
+    _check_url(args.autopilot, "--autopilot")
+    if args.ship is not None:
+        _check_url(args.ship, "--ship")
+    vehicle_path = Path(args.vehicle) if args.vehicle else DATA_DIR / "vehicle_table1.yaml"
+    profile_path = Path(args.profile) if args.profile else PAPER_PROFILE_PATH
+    gains_path = Path(args.gains) if args.gains else default_gain_file_path()
+    vehicle = load_vehicle(vehicle_path)
+    profile = load_profile(profile_path)
+    gains = load_gain_file(gains_path)
+    if abs(gains.mass_kg - vehicle.mass_kg) > MASS_TOLERANCE * vehicle.mass_kg:
+        raise ConfigError(f"{gains_path}: made for a {gains.mass_kg:g} kg vehicle, but {vehicle_path} says "
+                          f"{vehicle.mass_kg:g} kg (expected within {MASS_TOLERANCE:.0%}: its impulse bound would not hold)")
+    u_avail = (vehicle.thrust_to_weight * math.cos(profile.max_tilt_rad) - 1.0) * 9.80665
+    if gains.u_max_m_s2 > u_avail:
+        logging.getLogger(__name__).warning(
+            "gain file u_max %.2f m/s^2 exceeds what the vehicle gives at the tilt limit (%.2f m/s^2)",
+            gains.u_max_m_s2, u_avail)
+    key = load_signing_key(args.signing_key) if args.signing_key else None
+    kind = AutopilotKind.parse(args.autopilot_type)
+    files = {"gains": (str(gains_path), gains.sha256), "vehicle": (str(vehicle_path), sha256_of(vehicle_path)),
+             "profile": (str(profile_path), sha256_of(profile_path))}
+    return {"vehicle": vehicle, "profile": profile, "gains": gains, "key": key, "kind": kind, "files": files}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the companion; returns the exit status (see the module docstring)."""
+    args = build_parser().parse_args(argv)
+    from companion.errors import ConfigError, LinkError
+
+    try:
+        loaded = _load(args)
+    except ConfigError as exc:
+        sys.stderr.write(f"companion: error: {exc}\n")
+        return 2
+
+    from companion.daemon import Daemon, DaemonConfig, ExitCode
+    from companion.link import CompanionLink, LinkConfig, Transport
+    from companion.logs import RunLogs
+    from companion.mav import MAV_COMP_ID_ONBOARD_COMPUTER, connect
+
+    log_dir: Path | None = None
+    if not args.no_log:
+        log_dir = Path(args.log) if args.log else Path("companion-logs") / time.strftime("%Y%m%d-%H%M%S")
+        try:
+            log_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            sys.stderr.write(f"companion: error: --log {str(log_dir)!r}: cannot create the directory: {exc.strerror}\n")
+            return 2
+    _setup_logging(args.verbose, log_dir)
+    profile = loaded["profile"]
+    sysid = profile.vehicle_system_id
+    logs = RunLogs(log_dir).open()
+    try:
+        ap_conn = connect(args.autopilot, sysid, MAV_COMP_ID_ONBOARD_COMPUTER)
+        ship_conn = connect(args.ship, sysid, MAV_COMP_ID_ONBOARD_COMPUTER) if args.ship else None
+    except LinkError as exc:
+        logs.close()
+        sys.stderr.write(f"companion: error: {exc}\n")
+        return int(ExitCode.LINK)
+    ap = Transport(ap_conn, "autopilot", tlog=logs.tlog)
+    ship = Transport(ship_conn, "ship", tlog=logs.tlog) if ship_conn is not None else None
+    if loaded["key"] is not None:
+        for t in (ap, ship):
+            if t is not None:
+                t.enable_signing(loaded["key"])
+    link = CompanionLink(ap, ship, LinkConfig(
+        vehicle_system_id=sysid, ship_system_id=profile.ship_system_id,
+        command_timeout_s=profile.command_timeout_s, command_retries=profile.command_retries,
+        forced_kind=loaded["kind"]))
+    identity = {"files": loaded["files"], "autopilot_url": args.autopilot, "ship_url": args.ship or args.autopilot,
+                "signing": loaded["key"] is not None, "version": __version__}
+    daemon = Daemon(DaemonConfig(profile, loaded["vehicle"], loaded["gains"], link_timeout_s=args.link_timeout,
+                                 forced_kind=loaded["kind"], identity=identity), link, logs)
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        daemon.request_stop(f"signal {signal.Signals(signum).name}")
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        code = daemon.run(max_wall_s=args.max_time)
+    except Exception as exc:  # noqa: BLE001 - the last line of defence: one line, status 1
+        logging.getLogger(__name__).exception("internal error")
+        sys.stderr.write(f"companion: internal error: {exc}\n")
+        return int(ExitCode.ERROR)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        for t in (ap, ship):
+            if t is not None:
+                t.close()
+    if code == ExitCode.LANDED:
+        td = daemon.touchdown or {}
+        print(f"companion: landed at t = {td.get('t_s', float('nan')):.2f} s, e2 = {td.get('e2_m_s', float('nan')):.3f} m/s, "
+              f"lateral error {td.get('lateral_error_m', float('nan')):.3f} m")
+    elif code == ExitCode.LINK:
+        sys.stderr.write(f"companion: error: {daemon.phase_reason} on {args.autopilot}"
+                         + (f" within {args.link_timeout:g} s" if "HEARTBEAT" in daemon.phase_reason else "") + "\n")
+    else:
+        sys.stderr.write(f"companion: landing not completed: {daemon.phase.value}: "
+                         f"{daemon.stop_reason or daemon.phase_reason}\n")
+    return int(code)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

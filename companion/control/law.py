@@ -1,0 +1,289 @@
+"""The landing controller: one typed contract ``update(t, measurement, reference) -> command``.
+
+It composes the invariant-ellipsoid altitude law and its decoupling transform
+(:mod:`~companion.control.altitude`), the lateral backstepping law
+(:mod:`~companion.control.lateral`), the per-autopilot thrust mapping
+(:mod:`~companion.control.thrust`) and the ellipsoid monitor (:mod:`~companion.control.monitor`).
+
+Batch: every field of :class:`Measurement` and :class:`Reference` may carry leading batch
+dimensions (vectors ``(..., 3)``, quaternions ``(..., 4)``, scalars ``(...)``) and the
+controller's state (the wind estimate) has that batch shape, so the Monte Carlo campaign runs
+500 landings through exactly this code with one call per tick and no Python loop over the
+batch. The daemon runs it with batch shape ``()``.
+
+Units and frames: local NED (m, m/s), attitude ``q_ned_to_frd``, heights up (``h = -z``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from companion import frames
+from companion.constants import GRAVITY_M_S2
+from companion.control import altitude, lateral
+from companion.control._num import arr
+from companion.control.monitor import EllipsoidMonitor
+from companion.control.thrust import ThrustMapping
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What the controller sees at one tick (the vehicle from the autopilot, the pad from the ship)."""
+
+    pos_ned_m: Array
+    """Vehicle position (..., 3), local NED (LOCAL_POSITION_NED x, y, z)."""
+    vel_ned_m_s: Array
+    """Vehicle velocity (..., 3) (LOCAL_POSITION_NED vx, vy, vz)."""
+    q_ned_to_frd: Array
+    """Vehicle attitude (..., 4) (ATTITUDE_QUATERNION q1..q4)."""
+    pad_pos_ned_m: Array
+    """Landing pad position (..., 3) in the same local NED frame (ship ODOMETRY x, y, z)."""
+    pad_vel_ned_m_s: Array
+    """Landing pad velocity (..., 3) (ship ODOMETRY vx, vy, vz)."""
+
+
+@dataclass(frozen=True)
+class Reference:
+    """What the controller is asked to do at one tick."""
+
+    height_m: Array
+    """``H``: height above the deck's heave surface ``d_s`` (m)."""
+    height_rate_m_s: Array
+    height_accel_m_s2: Array
+    yaw_rad: Array
+    """Heading to hold (rad)."""
+    lateral_offset_ned_m: Array | float = 0.0
+    """Horizontal target relative to the pad (..., 2) (m); 0 = over the pad."""
+    lateral_offset_rate_m_s: Array | float = 0.0
+    lateral_offset_accel_m_s2: Array | float = 0.0
+    idle: Array | bool = False
+    """Where True: thrust to idle, level attitude (touchdown)."""
+
+
+@dataclass(slots=True)
+class Command:
+    """The controller's output and its internals (arrays of the batch shape)."""
+
+    q_ned_to_frd: Array
+    body_rates_frd_rad_s: Array
+    thrust: Array
+    """SET_ATTITUDE_TARGET.thrust in [0, 1] (per autopilot, :mod:`~companion.control.thrust`)."""
+    thrust_n: Array
+    """``T`` after saturation (N)."""
+    u_m_s2: Array
+    """Virtual control ``u = K e + d2H/dt2`` (m/s^2)."""
+    e1_m: Array
+    e2_m_s: Array
+    v_nominal: Array
+    v_noise: Array
+    deck_m: Array
+    """``d_s`` (m), height of the deck's heave surface."""
+    tilt_cos: Array
+    """Measured ``cos(phi) cos(theta)`` (-): ``T tilt_cos / m - g`` is the heave acceleration
+    this command produces (the daemon's contact observer uses it)."""
+    roll_sp_rad: Array
+    pitch_sp_rad: Array
+    wind_estimate_ned_m_s2: Array
+    """``d_hat`` (..., 2) after this tick's update."""
+    lateral_error_ned_m: Array
+    """``p - p_r`` (..., 2)."""
+    tilt_limited: Array
+    thrust_saturated: Array
+    thrust_clipped: Array
+    lateral_tilt_limited: Array
+    finite: Array
+    """False where a non-finite value was replaced by the safe command (level, hover thrust)."""
+
+
+@dataclass
+class ControllerCounters:
+    """Running totals (summed over the batch)."""
+
+    ticks: int = 0
+    tilt_limited: int = 0
+    thrust_saturated: int = 0
+    thrust_clipped: int = 0
+    lateral_tilt_limited: int = 0
+    non_finite: int = 0
+
+    def as_dict(self) -> dict[str, int]:
+        return dict(self.__dict__)
+
+
+@dataclass
+class ControllerState:
+    """The controller's memory: the wind estimate ``d_hat``, the low-passed vertical specific
+    force ``u + g`` the lateral law divides by, and the last tick's time."""
+
+    wind_estimate_ned_m_s2: Array
+    specific_force_m_s2: Array | float = GRAVITY_M_S2
+    t_prev_s: Array | None = None
+    counters: ControllerCounters = field(default_factory=ControllerCounters)
+
+
+class LandingController:
+    """Altitude (paper Section II.C/III) + lateral (Remark 1) + thrust mapping + monitor.
+
+    ``gains``: a :class:`companion.gainfile.GainSet` (uses ``k``, ``p_nominal``, ``p_noise``,
+    ``alpha``/``tau``); ``vehicle``: :class:`companion.params.VehicleParams`; ``profile``:
+    :class:`companion.profile.LandingProfile`; ``thrust_map``: the autopilot's
+    :class:`~companion.control.thrust.ThrustMapping`. No I/O.
+    """
+
+    def __init__(self, gains, vehicle, profile, thrust_map: ThrustMapping, batch_shape: tuple[int, ...] = ()):  # noqa: ANN001
+        self.k = np.array(gains.k, dtype=float)
+        self.mass_kg = float(vehicle.mass_kg)
+        self.pad_above_deck_m = float(profile.pad_above_deck_m)
+        self.max_dt_s = float(profile.max_tick_dt_s)
+        self.force_filter_s = float(profile.lateral_force_filter_s)
+        self.lateral_gains = lateral.LateralGains.from_profile(profile)
+        self.min_tilt_cos = math.cos(profile.max_tilt_rad)
+        self.thrust_map = thrust_map
+        self.thrust_min_n = 4.0 * vehicle.lift_factor_n_s2 * vehicle.rotor_speed_min_rad_s**2
+        self.thrust_max_n = min(vehicle.max_thrust_n, self.mass_kg * GRAVITY_M_S2 / thrust_map.hover_thrust)
+        self.monitor = EllipsoidMonitor.from_gains(gains, sigma=profile.attraction_sigma)
+        self.batch_shape = tuple(batch_shape)
+        self.state = ControllerState(np.zeros(self.batch_shape + (2,)), np.full(self.batch_shape, GRAVITY_M_S2)[()])
+
+    # -- state --------------------------------------------------------------------------------
+
+    def reset(self, q_ned_to_frd: ArrayLike | None = None, wind_estimate_ned_m_s2: ArrayLike | None = None) -> None:
+        """Start (again) without a bump: the wind estimate from a given value, or from the
+        attitude of a vehicle holding still (:func:`lateral.hold_wind_estimate`), else zero."""
+        if wind_estimate_ned_m_s2 is not None:
+            d = np.broadcast_to(arr(wind_estimate_ned_m_s2), self.batch_shape + (2,)).copy()
+        elif q_ned_to_frd is not None:
+            d = np.broadcast_to(lateral.hold_wind_estimate(q_ned_to_frd), self.batch_shape + (2,)).copy()
+            d = lateral.step_wind_estimate(d, np.zeros_like(d), np.zeros(self.batch_shape), self.lateral_gains.max_tilt_rad)
+        else:
+            d = np.zeros(self.batch_shape + (2,))
+        counters = self.state.counters
+        self.state = ControllerState(d, np.full(self.batch_shape, GRAVITY_M_S2)[()], None, counters)
+
+    @property
+    def counters(self) -> ControllerCounters:
+        return self.state.counters
+
+    def deck_height_m(self, pad_pos_ned_m: ArrayLike) -> Array:
+        """``d_s = h_pad - pad_above_deck_m`` (m)."""
+        return -arr(pad_pos_ned_m)[..., 2] - self.pad_above_deck_m
+
+    # -- the tick ------------------------------------------------------------------------------
+
+    def update(self, t_s: ArrayLike, meas: Measurement, ref: Reference) -> Command:
+        """One control tick at telemetry time ``t_s`` (s). Advances the wind estimate."""
+        st = self.state
+        t = arr(t_s)
+        if st.t_prev_s is None:
+            dt = np.zeros(np.shape(t))[()]
+        else:
+            dt = np.minimum(np.maximum(t - st.t_prev_s, 0.0), self.max_dt_s)
+
+        pos = arr(meas.pos_ned_m)
+        vel = arr(meas.vel_ned_m_s)
+        q = arr(meas.q_ned_to_frd)
+        pad = arr(meas.pad_pos_ned_m)
+        pad_v = arr(meas.pad_vel_ned_m_s)
+
+        # --- altitude (eqs. 8-11) and decoupling (Section II.C)
+        # [()]: numpy scalars rather than 0-d arrays when the batch shape is ()
+        deck = -pad[..., 2][()] - self.pad_above_deck_m
+        e1, e2 = altitude.heave_error(-pos[..., 2][()], -vel[..., 2][()], deck, -pad_v[..., 2][()],
+                                      ref.height_m, ref.height_rate_m_s)
+        u = altitude.virtual_control(self.k, e1, e2, ref.height_accel_m_s2)
+        tau_meas, b3z, yaw_meas = lateral.tilt_vector(q)
+        thr = altitude.decoupled_thrust(self.mass_kg, u, b3z, min_tilt_cos=self.min_tilt_cos,
+                                        thrust_min_n=self.thrust_min_n, thrust_max_n=self.thrust_max_n)
+        thrust, clipped = self.thrust_map.command(thr.thrust_n, thr.tilt_cos_used)
+
+        # --- lateral (Remark 1)
+        off = arr(ref.lateral_offset_ned_m)
+        x1 = pos[..., :2] - pad[..., :2] - off
+        x2 = vel[..., :2] - pad_v[..., :2] - arr(ref.lateral_offset_rate_m_s)
+        a_r = arr(ref.lateral_offset_accel_m_s2)
+        if np.ndim(a_r) == 0:
+            a_r = np.broadcast_to(a_r, x1.shape)
+        lat = lateral.lateral_law(self.lateral_gains, x1, x2, a_r, st.wind_estimate_ned_m_s2,
+                                  tau_meas, yaw_meas, ref.yaw_rad, st.specific_force_m_s2)
+
+        # --- monitor (eq. 13, on the measured error)
+        mon = self.monitor.evaluate(e1, e2)
+
+        q_sp = lat.q_ned_to_frd
+        rates = lat.body_rates_frd_rad_s
+        idle = np.asarray(ref.idle, dtype=bool)
+        any_idle = bool(idle.any())
+        if any_idle:
+            level = frames.quat_from_euler(np.zeros_like(e1), np.zeros_like(e1), ref.yaw_rad)
+            q_sp = np.where(idle[..., None], level, q_sp)
+            rates = np.where(idle[..., None], 0.0, rates)
+            thrust = np.where(idle, 0.0, thrust)
+
+        # --- never send a non-finite value: the safe command is level at the held heading, hover thrust
+        finite = np.isfinite(q_sp.sum(axis=-1) + rates.sum(axis=-1) + thrust)
+        all_finite = bool(finite.all())
+        if not all_finite:
+            level = frames.quat_from_euler(np.zeros(np.shape(finite)), np.zeros(np.shape(finite)),
+                                           np.nan_to_num(arr(ref.yaw_rad)))
+            q_sp = np.where(finite[..., None], q_sp, level)
+            rates = np.where(finite[..., None], rates, 0.0)
+            thrust = np.where(finite, thrust, self.thrust_map.hover_command)
+
+        # --- state update (the wind estimate) only where the tick was finite and not idle
+        d_rate = lat.d_hat_rate_m_s3
+        if not all_finite or any_idle:
+            d_rate = np.where((finite & ~idle & np.isfinite(d_rate).all(axis=-1))[..., None], d_rate, 0.0)
+        d_new = lateral.step_wind_estimate(st.wind_estimate_ned_m_s2, d_rate, dt, self.lateral_gains.max_tilt_rad)
+        st.wind_estimate_ned_m_s2 = d_new
+        # low-pass of u + g (the thrust's vertical specific force), bounded to [0.3 g, 2 g]
+        f_target = np.minimum(np.maximum(u + GRAVITY_M_S2, 0.3 * GRAVITY_M_S2), 2.0 * GRAVITY_M_S2)
+        if not all_finite:
+            f_target = np.where(np.isfinite(f_target), f_target, GRAVITY_M_S2)
+        if self.force_filter_s > 0.0:
+            k_f = np.minimum(dt / self.force_filter_s, 1.0)
+            st.specific_force_m_s2 = st.specific_force_m_s2 + k_f * (f_target - st.specific_force_m_s2)
+        st.t_prev_s = t
+        c = st.counters
+        c.ticks += int(np.size(e1))
+        if any_idle:  # an idle tick's law output is not flown: its saturations are not counted
+            flown = ~idle
+            c.tilt_limited += int(np.count_nonzero(thr.tilt_limited & flown))
+            c.thrust_saturated += int(np.count_nonzero(thr.thrust_saturated & flown))
+            c.thrust_clipped += int(np.count_nonzero(clipped & flown))
+            c.lateral_tilt_limited += int(np.count_nonzero(lat.tilt_limited & flown))
+        else:
+            c.tilt_limited += int(np.count_nonzero(thr.tilt_limited))
+            c.thrust_saturated += int(np.count_nonzero(thr.thrust_saturated))
+            c.thrust_clipped += int(np.count_nonzero(clipped))
+            c.lateral_tilt_limited += int(np.count_nonzero(lat.tilt_limited))
+        if not all_finite:
+            c.non_finite += int(np.size(finite) - np.count_nonzero(finite))
+
+        return Command(
+            q_ned_to_frd=q_sp,
+            body_rates_frd_rad_s=rates,
+            thrust=thrust,
+            thrust_n=thr.thrust_n,
+            u_m_s2=u,
+            e1_m=e1,
+            e2_m_s=e2,
+            v_nominal=mon.v_nominal,
+            v_noise=mon.v_noise,
+            deck_m=deck,
+            tilt_cos=b3z,
+            roll_sp_rad=lat.roll_rad,
+            pitch_sp_rad=lat.pitch_rad,
+            wind_estimate_ned_m_s2=d_new,
+            lateral_error_ned_m=x1,
+            tilt_limited=thr.tilt_limited,
+            thrust_saturated=thr.thrust_saturated,
+            thrust_clipped=clipped,
+            lateral_tilt_limited=lat.tilt_limited,
+            finite=finite,
+        )

@@ -1,0 +1,787 @@
+"""The companion daemon: the landing's tick loop on the telemetry's clock.
+
+One control tick per LOCAL_POSITION_NED from the autopilot (``docs/mavlink.md``): the tick
+reads the latest ATTITUDE_QUATERNION and deck ODOMETRY, computes the phase's reference, runs
+:class:`companion.control.law.LandingController`, answers with one SET_ATTITUDE_TARGET whose
+``time_boot_ms`` echoes the telemetry's (the simulator's lockstep waits for it), publishes
+NAMED_VALUE_FLOAT ``ell_V``, ``ell_e1``, ``ell_e2``, evaluates the state machine
+(:func:`companion.statemachine.transition`) and writes a row of ``ticks.csv``.
+
+Between ticks the loop waits on the sockets (select, at most 50 ms), services the link
+(heartbeat, command and parameter retries) and steps the current task (setup, engage, disarm),
+each a generator that yields to the loop, so nothing ever blocks the ticks. Every wait has a
+deadline. A bad packet is rejected and counted by :mod:`companion.link`; an exception inside a
+tick is logged and counted and the last setpoint is repeated: the loop never dies on input.
+
+Shutdown (:meth:`Daemon.request_stop`, called from SIGINT / SIGTERM handlers, or the end of the
+landing): if the companion is flying the vehicle it sends the safe setpoint (level at the held
+heading, hover thrust) and asks the autopilot for its hold mode (bounded wait for the ACK), then
+records the outcome and flushes and closes every log.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable, Generator
+from dataclasses import dataclass, field
+from enum import IntEnum
+from typing import Any
+
+import numpy as np
+
+from companion import frames
+from companion.autopilot import (
+    TYPE_MASK_IGNORE_BODY_RATES,
+    AutopilotKind,
+    AutopilotProfile,
+    profile_for,
+)
+from companion.constants import GRAVITY_M_S2
+from companion.control import reference as refs
+from companion.control.law import Command, LandingController, Measurement, Reference
+from companion.control.thrust import HOVER_MAX, HOVER_MIN, ThrustMapping
+from companion.link import (
+    MAV_CMD_COMPONENT_ARM_DISARM,
+    MAV_CMD_DO_SET_MODE,
+    MAV_LANDED_STATE_ON_GROUND,
+    MAV_SEVERITY_INFO,
+    MAV_SEVERITY_WARNING,
+    MSG_ID,
+    CompanionLink,
+    PositionSample,
+    TxState,
+)
+from companion.logs import RunLogs
+from companion.statemachine import Inputs, Phase, severity_of, transition
+
+log = logging.getLogger(__name__)
+
+FORCE_DISARM_MAGIC = 21196
+
+
+class ExitCode(IntEnum):
+    """Exit status of ``companion`` (documented in ``companion --help``)."""
+
+    LANDED = 0
+    ERROR = 1
+    USAGE = 2
+    LINK = 3
+    ABORTED = 4
+
+
+@dataclass
+class DaemonConfig:
+    """What the daemon flies with: the three validated files and the start-up options."""
+
+    profile: Any
+    """:class:`companion.profile.LandingProfile`."""
+    vehicle: Any
+    """:class:`companion.params.VehicleParams`."""
+    gains: Any
+    """:class:`companion.gainfile.GainSet`."""
+    link_timeout_s: float = 10.0
+    """Deadline for the autopilot's first HEARTBEAT (wall clock)."""
+    forced_kind: AutopilotKind | None = None
+    identity: dict[str, Any] = field(default_factory=dict)
+    """Extra items for ``run.json`` (files and their hashes, options)."""
+
+
+@dataclass
+class _PhaseTimes:
+    phase_start_tel_s: float = 0.0
+    phase_start_wall_s: float = 0.0
+
+
+Task = Generator[None, None, None]
+
+
+class Daemon:
+    """The landing loop. ``link`` is a :class:`companion.link.CompanionLink` on injected
+    transports; ``logs`` a :class:`companion.logs.RunLogs` (opened by the caller, or None)."""
+
+    def __init__(self, config: DaemonConfig, link: CompanionLink, logs: RunLogs | None = None,
+                 clock: Callable[[], float] = time.monotonic):
+        self.cfg = config
+        self.profile = config.profile
+        self.link = link
+        self.logs = logs
+        self.clock = clock
+        self.phase = Phase.WAIT_LINK
+        self.phase_reason = "start"
+        self.transitions: list[tuple[float, str, str, str]] = []
+        self.exit_code: ExitCode | None = None
+        self.stop_reason = ""
+        self._stop_requested = False
+        self._last_eval_wall = -math.inf
+        self._times = _PhaseTimes()
+        self._start_wall: float | None = None
+        self._first_hb_wall: float | None = None
+        self._task: Task | None = None
+        self._task_name = ""
+        self.setup_done = False
+        self.setup_error = ""
+        self.engage_error = ""
+        self.disarm_error = ""
+        self.ap_profile: AutopilotProfile | None = None
+        kind = config.forced_kind or AutopilotKind.PX4
+        self.thrust_map = self._thrust_mapping(kind, None, "fallback")
+        self.controller = LandingController(config.gains, config.vehicle, config.profile, self.thrust_map)
+        self._last_cmd: Command | None = None
+        self._last_ref: Reference | None = None
+        self._last_setpoint: tuple[list[float], list[float], float, int] | None = None
+        self.ticks = 0
+        self.tick_errors = 0
+        # references and their state
+        self._deck_mean: float | None = None
+        self._deck_mean_t: float | None = None
+        self._pad_xy: np.ndarray | None = None
+        self._hold_pos: np.ndarray | None = None
+        self._yaw_hold: float | None = None
+        self._climb: tuple[float, float, float, float, float] | None = None  # t0, T, H0, rate0, H1
+        self._transfer: tuple[float, float, np.ndarray] | None = None  # t0, T, offset0
+        self._track_t0: float | None = None
+        self._track_duration = float(config.profile.track_duration_s)
+        self._descent = self._make_descent()
+        self._attraction_s = 0.0
+        self.attempts = 0
+        self._stream_t0: float | None = None
+        # accumulators on the telemetry clock
+        self._t_prev: float | None = None
+        self._invalid_s = 0.0
+        self._contact_s = 0.0
+        self._rel_h_f: float | None = None
+        self._push_f: float | None = None
+        self._prev_vz: float | None = None
+        self._prev_thrust: tuple[float, float] | None = None
+        self._v_excess_s = 0.0
+        self._climb_done = False
+        self.last_e: tuple[float, float] = (math.nan, math.nan)
+        self.touchdown: dict[str, float] | None = None
+
+    # ------------------------------------------------------------------------------------------
+    # configuration
+
+    def _thrust_mapping(self, kind: AutopilotKind, hover: float | None, source: str) -> ThrustMapping:
+        if hover is None or not (HOVER_MIN <= hover <= HOVER_MAX):
+            fb = self.profile.hover_thrust_fallback
+            hover = fb if fb > 0.0 else self.cfg.vehicle.hover_thrust_norm
+            source = "fallback"
+        return ThrustMapping(kind, float(hover), float(self.cfg.vehicle.mass_kg), source)
+
+    def _configure(self, kind: AutopilotKind, hover: float | None, source: str) -> None:
+        """(Re)build the thrust mapping and the controller, keeping the wind estimate."""
+        self.ap_profile = profile_for(kind)
+        self.thrust_map = self._thrust_mapping(kind, hover, source)
+        old = self.controller.state
+        self.controller = LandingController(self.cfg.gains, self.cfg.vehicle, self.profile, self.thrust_map)
+        self.controller.state = old
+        log.info("autopilot %s, hover thrust %.3f (%s)", kind.value, self.thrust_map.hover_thrust, self.thrust_map.hover_source)
+
+    # ------------------------------------------------------------------------------------------
+    # the loop
+
+    def request_stop(self, reason: str = "stop requested") -> None:
+        """Ask the loop to stop at its next iteration (safe from a signal handler)."""
+        self._stop_requested = True
+        if not self.stop_reason:
+            self.stop_reason = reason
+
+    def run(self, max_wall_s: float | None = None) -> ExitCode:
+        """Fly until DONE / FAILED, a stop request or ``max_wall_s``; then shut down cleanly."""
+        self._start_wall = self.clock()
+        self._times = _PhaseTimes(0.0, self._start_wall)
+        self._record_identity()
+        try:
+            while not self.phase.terminal and not self._stop_requested:
+                if max_wall_s is not None and self.clock() - self._start_wall > max_wall_s:
+                    self.request_stop(f"wall-clock limit {max_wall_s:g} s")
+                    break
+                self.step()
+        finally:
+            self.shutdown()
+        return self.exit_code if self.exit_code is not None else ExitCode.ERROR
+
+    def step(self, wait_s: float = 0.05) -> None:
+        """One loop iteration: wait for input (bounded), handle it, service link and task."""
+        self.link.wait_readable(wait_s)
+        ticked = False
+        for ev in self.link.poll():
+            if ev.kind == "position":
+                self._tick(ev.sample)
+                ticked = True
+            elif ev.kind == "heartbeat":
+                self._on_first_heartbeat()
+        now = self.clock()
+        self.link.service(now)
+        self._step_task()
+        # without a tick, only the wall-clock rules (link loss, deadlines) can fire: evaluate them
+        # every 50 ms, not on every datagram (the frame's LOCAL_POSITION_NED may be on its way)
+        if not ticked and now - self._last_eval_wall >= 0.05:
+            self._evaluate(now)
+        if ticked:
+            self._last_eval_wall = now
+
+    # ------------------------------------------------------------------------------------------
+    # tasks (generators stepped by the loop)
+
+    def _start_task(self, name: str, task: Task) -> None:
+        self._task, self._task_name = task, name
+
+    def _step_task(self) -> None:
+        if self._task is None:
+            return
+        try:
+            next(self._task)
+        except StopIteration:
+            self._task = None
+        except Exception as exc:  # noqa: BLE001 - a task bug must not kill the loop
+            log.exception("task %s", self._task_name)
+            if self._task_name == "setup":
+                self.setup_error = f"internal error: {exc}"
+            elif self._task_name == "engage":
+                self.engage_error = f"internal error: {exc}"
+            self._task = None
+
+    def _elapsed(self, wall0: float, tel0: float) -> float:
+        """Time since (wall0, tel0) on both clocks: the smaller (a deadline passes on both)."""
+        return min(self.clock() - wall0, self.link.telemetry_s - tel0) if self.link.position else self.clock() - wall0
+
+    def _wait_tx(self, tx) -> Task:  # noqa: ANN001
+        while not tx.done:
+            yield
+
+    def _setup_task(self) -> Task:
+        kind = self.link.kind
+        if kind is None:
+            hb = self.link.heartbeat
+            self.setup_error = (f"unknown autopilot (HEARTBEAT.autopilot = {hb.autopilot if hb else '?'}): "
+                                "use --autopilot-type px4 or ardupilot")
+            return
+        self._configure(kind, None, "fallback")
+        p = self.profile
+        txs = [self.link.set_message_interval(MSG_ID["LOCAL_POSITION_NED"], p.control_rate_hz),
+               self.link.set_message_interval(MSG_ID["ATTITUDE_QUATERNION"], p.control_rate_hz),
+               self.link.set_message_interval(MSG_ID["EXTENDED_SYS_STATE"], p.status_rate_hz)]
+        for tx in txs:
+            yield from self._wait_tx(tx)
+            if not tx.ok:
+                log.warning("%s: %s (continuing with the autopilot's default rate)", tx.label, tx.error)
+        ap = profile_for(kind)
+        ptx = self.link.read_param(ap.hover_param)
+        yield from self._wait_tx(ptx)
+        if ptx.ok and ptx.result is not None and HOVER_MIN <= ptx.result <= HOVER_MAX:
+            self._configure(kind, ptx.result, ap.hover_param)
+        else:
+            why = ptx.error or f"value {ptx.result!r} outside {HOVER_MIN}-{HOVER_MAX}"
+            log.warning("hover thrust %s not read (%s): using the fallback %.3f", ap.hover_param, why,
+                        self.thrust_map.hover_thrust)
+        for name, bits in ap.required_param_bits:
+            rtx = self.link.read_param(name)
+            yield from self._wait_tx(rtx)
+            if not rtx.ok or rtx.result is None:
+                self.setup_error = f"cannot read {name}: {rtx.error}"
+                return
+            want = int(rtx.result) | int(bits)
+            if want != int(rtx.result):
+                stx = self.link.set_param(name, float(want), rtx.result_type or 9)
+                yield from self._wait_tx(stx)
+                if not stx.ok:
+                    self.setup_error = (f"cannot set {name} = {want} (bit {bits}: thrust, not climb rate): "
+                                        f"{stx.error}")
+                    return
+            log.info("%s = %d verified", name, want)
+        self.setup_done = True
+        self.link.send_statustext("companion: setup done", MAV_SEVERITY_INFO)
+
+    def _engage_task(self) -> Task:
+        ap = self.ap_profile
+        assert ap is not None
+        p = self.profile
+        last_error = ""
+        for _attempt in range(1, p.max_engage_attempts + 1):
+            hb = self.link.heartbeat
+            if hb is None or not ap.is_offboard(hb.custom_mode):
+                tx = self.link.command(MAV_CMD_DO_SET_MODE, (1, ap.offboard_mode_param2, 0),
+                                       f"DO_SET_MODE {ap.offboard_mode_param2}")
+                yield from self._wait_tx(tx)
+                if not tx.ok:
+                    last_error = tx.error
+                    w0, t0 = self.clock(), self.link.telemetry_s
+                    while self._elapsed(w0, t0) < 0.5:
+                        yield
+                    continue
+            w0, t0 = self.clock(), self.link.telemetry_s
+            while self._elapsed(w0, t0) < p.engage_timeout_s:
+                hb = self.link.heartbeat
+                if hb is not None and ap.is_offboard(hb.custom_mode):
+                    break
+                yield
+            else:
+                last_error = f"HEARTBEAT does not show the mode after {p.engage_timeout_s:g} s"
+                continue
+            if not self.link.heartbeat.armed:
+                tx = self.link.command(MAV_CMD_COMPONENT_ARM_DISARM, (1, 0), "arm")
+                yield from self._wait_tx(tx)
+                if not tx.ok:
+                    last_error = tx.error
+                    continue
+                w0, t0 = self.clock(), self.link.telemetry_s
+                while self._elapsed(w0, t0) < p.engage_timeout_s and not self.link.heartbeat.armed:
+                    yield
+                if not self.link.heartbeat.armed:
+                    last_error = "HEARTBEAT does not show armed"
+                    continue
+            return
+        self.engage_error = f"{last_error} ({p.max_engage_attempts} attempts)"
+
+    def _disarm_task(self) -> Task:
+        p = self.profile
+        w0, t0 = self.clock(), self.link.telemetry_s
+        while self._elapsed(w0, t0) < p.touchdown_idle_s:
+            yield
+        forced = False
+        while True:
+            hb = self.link.heartbeat
+            if hb is not None and not hb.armed:
+                return
+            elapsed = self._elapsed(w0, t0)
+            if elapsed > 2.0 * p.disarm_timeout_s + p.touchdown_idle_s:
+                self.disarm_error = "still armed"
+                return
+            landed = self.link.landed_state == MAV_LANDED_STATE_ON_GROUND
+            if landed or elapsed > p.disarm_timeout_s:
+                forced = forced or (elapsed > p.disarm_timeout_s and not landed)
+                tx = self.link.command(MAV_CMD_COMPONENT_ARM_DISARM, (0, FORCE_DISARM_MAGIC if forced else 0),
+                                       "disarm" + (" (forced)" if forced else ""))
+                yield from self._wait_tx(tx)
+                if tx.ok:
+                    w1, t1 = self.clock(), self.link.telemetry_s
+                    while self._elapsed(w1, t1) < 2.0:
+                        hb = self.link.heartbeat
+                        if hb is not None and not hb.armed:
+                            return
+                        yield
+            w1, t1 = self.clock(), self.link.telemetry_s
+            while self._elapsed(w1, t1) < 0.5:
+                yield
+
+    def _on_first_heartbeat(self) -> None:
+        self._first_hb_wall = self.clock()
+        hb = self.link.heartbeat
+        log.info("autopilot HEARTBEAT: autopilot %s type %s", hb.autopilot if hb else "?", hb.mav_type if hb else "?")
+        if self._task is None and not self.setup_done and self.phase is Phase.WAIT_LINK:
+            self._start_task("setup", self._setup_task())
+
+    # ------------------------------------------------------------------------------------------
+    # the tick
+
+    def _deck_fresh(self) -> bool:
+        return self.link.deck_age_s() <= self.profile.deck_timeout_s
+
+    def _update_deck_mean(self, t: float) -> None:
+        d = self.link.deck
+        if d is None or not self._deck_fresh():
+            return
+        ds = -float(d.pos_ned_m[2]) - self.profile.pad_above_deck_m
+        if self._deck_mean is None:
+            self._deck_mean = ds
+        else:
+            dt = min(max(t - (self._deck_mean_t or t), 0.0), 1.0)
+            self._deck_mean += (ds - self._deck_mean) * min(1.0, dt / self.profile.deck_mean_time_constant_s)
+        self._deck_mean_t = t
+        self._pad_xy = np.array(d.pos_ned_m[:2], dtype=float)
+
+    def _frozen_pad(self) -> tuple[np.ndarray, np.ndarray]:
+        d_mean = self._deck_mean if self._deck_mean is not None else 0.0
+        xy = self._pad_xy if self._pad_xy is not None else (self._hold_pos[:2] if self._hold_pos is not None else np.zeros(2))
+        return (np.array([xy[0], xy[1], -(d_mean + self.profile.pad_above_deck_m)]), np.zeros(3))
+
+    def _uses_live_deck(self) -> bool:
+        return self.phase in (Phase.CLIMB, Phase.TRACK, Phase.DESCEND, Phase.TOUCHDOWN)
+
+    def _measurement(self, pos: PositionSample) -> tuple[Measurement, bool]:
+        att = self.link.attitude
+        live = self._uses_live_deck() and self._deck_fresh() and self.link.deck is not None
+        if live:
+            pad, pad_v = self.link.deck.pos_ned_m, self.link.deck.vel_ned_m_s
+        else:
+            pad, pad_v = self._frozen_pad()
+        return Measurement(pos.pos_ned_m, pos.vel_ned_m_s, att.q_ned_to_frd, pad, pad_v), live
+
+    def _reference(self, t: float, meas: Measurement) -> Reference:
+        p = self.profile
+        yaw = self._yaw_hold if self._yaw_hold is not None else 0.0
+        off = np.zeros(2)
+        off_v = np.zeros(2)
+        off_a = np.zeros(2)
+        if self._transfer is not None and self.phase not in (Phase.WAIT_LINK, Phase.STREAM, Phase.ENGAGE):
+            t0, dur, off0 = self._transfer
+            if t - t0 >= dur:
+                self._transfer = None  # over the pad: no offset any more
+            else:
+                off, off_v, off_a = refs.quintic(t - t0, dur, off0, np.zeros(2), np.zeros(2), np.zeros(2))
+        idle = self.phase is Phase.TOUCHDOWN
+        if self.phase in (Phase.TRACK, Phase.DESCEND, Phase.TOUCHDOWN) and self._track_t0 is not None:
+            h = self._descent(t - self._track_t0)
+        elif self.phase in (Phase.CLIMB, Phase.WAVE_OFF) and self._climb is not None:
+            c0, dur, h0, r0, h1 = self._climb
+            h = refs.smooth_climb(t - c0, dur, h0, r0, h1)
+        elif self.phase is Phase.HOLD:
+            h = refs.hold(p.safe_height_m)
+        else:
+            # before the companion flies: hold the height and place where streaming began
+            hold = self._hold_pos if self._hold_pos is not None else meas.pos_ned_m
+            deck = -float(meas.pad_pos_ned_m[2]) - p.pad_above_deck_m
+            h = refs.hold(-float(hold[2]) - deck)
+            off = np.asarray(hold[:2], dtype=float) - np.asarray(meas.pad_pos_ned_m[:2], dtype=float)
+        return Reference(h.height_m, h.rate_m_s, h.accel_m_s2, np.float64(yaw), off, off_v, off_a, idle)
+
+    def _tick(self, pos: PositionSample) -> None:
+        t = pos.time_s
+        dt = 0.0 if self._t_prev is None else min(max(t - self._t_prev, 0.0), self.profile.max_tick_dt_s)
+        self._t_prev = t
+        self.ticks += 1
+        if self._deck_mean is None:
+            self._update_deck_mean(t)
+        att = self.link.attitude
+        valid = att is not None and self.link.attitude_age_s() <= self.profile.attitude_timeout_s
+        cmd: Command | None = None
+        live = False
+        if att is not None:
+            if self._yaw_hold is None:
+                self._yaw_hold = float(frames.yaw_of(att.q_ned_to_frd))
+            try:
+                meas, live = self._measurement(pos)
+                ref = self._reference(t, meas)
+                self._last_ref = ref
+                cmd = self.controller.update(t, meas, ref)
+                valid = valid and bool(cmd.finite)
+            except Exception:  # noqa: BLE001 - never die in a tick
+                self.tick_errors += 1
+                if self.tick_errors == 1:
+                    log.exception("tick failed (counted; the last setpoint is repeated)")
+                cmd, valid = None, False
+        self._invalid_s = 0.0 if valid else self._invalid_s + dt
+        sent = self._send_tick(pos, cmd)
+        latency_us = (self.clock() - pos.rx_wall_s) * 1e6 if sent else math.nan
+        self._update_deck_mean(t)  # after the setpoint is out: it only feeds the frozen-deck references
+        if cmd is not None:
+            self._last_cmd = cmd
+            self.last_e = (float(cmd.e1_m), float(cmd.e2_m_s))
+            self._accumulate(t, dt, pos, cmd, live)
+        self._evaluate(self.clock(), cmd)
+        self._record_tick(t, pos, cmd, valid, latency_us)
+
+    def _send_tick(self, pos: PositionSample, cmd: Command | None) -> bool:
+        if self.phase.terminal:
+            return False
+        if cmd is not None:
+            mask = self.ap_profile.type_mask if self.ap_profile else TYPE_MASK_IGNORE_BODY_RATES
+            q = [float(v) for v in cmd.q_ned_to_frd]
+            r = [float(v) for v in cmd.body_rates_frd_rad_s]
+            self._last_setpoint = (q, r, float(cmd.thrust), mask)
+        elif self._last_setpoint is None:
+            return False
+        q, r, thrust, mask = self._last_setpoint
+        self.link.send_setpoint(pos.time_boot_ms, q, r, thrust, mask)
+        if cmd is not None:
+            self.link.send_named_value_float(pos.time_boot_ms, "ell_V", float(cmd.v_noise))
+            self.link.send_named_value_float(pos.time_boot_ms, "ell_e1", float(cmd.e1_m))
+            self.link.send_named_value_float(pos.time_boot_ms, "ell_e2", float(cmd.e2_m_s))
+        return True
+
+    def _accumulate(self, t: float, dt: float, pos: PositionSample, cmd: Command, live: bool) -> None:
+        p = self.profile
+        rel_h = math.inf
+        if live and self.link.deck is not None:
+            rel_h = float(self.link.deck.pos_ned_m[2] - pos.pos_ned_m[2])
+        # contact: in the zone above the pad, and the pad pushes. The push is observed from the
+        # vehicle's own telemetry: h_ddot (from vz) minus the heave acceleration the last
+        # command's thrust produces, T c / m - g; both low-passed (the deck data are noisy)
+        k = 1.0 if p.touchdown_filter_s <= 0 else min(1.0, dt / p.touchdown_filter_s)
+        vz = float(pos.vel_ned_m_s[2])
+        if self._prev_vz is not None and self._prev_thrust is not None and dt > 0:
+            h_ddot = -(vz - self._prev_vz) / dt
+            push = h_ddot - (self._prev_thrust[0] * self._prev_thrust[1] / self.cfg.vehicle.mass_kg - GRAVITY_M_S2)
+            self._push_f = push if self._push_f is None else self._push_f + k * (push - self._push_f)
+        self._prev_vz = vz
+        self._prev_thrust = (float(cmd.thrust_n), float(cmd.tilt_cos)) if self.phase is not Phase.TOUCHDOWN else None
+        if self.phase is Phase.DESCEND and math.isfinite(rel_h):
+            self._rel_h_f = rel_h if self._rel_h_f is None else self._rel_h_f + k * (rel_h - self._rel_h_f)
+        else:
+            self._rel_h_f = None
+        contact = (self._rel_h_f is not None and self._rel_h_f <= p.touchdown_height_m
+                   and self._push_f is not None and self._push_f >= p.touchdown_force_m_s2)
+        self._contact_s = self._contact_s + dt if contact else 0.0
+        if self.phase is Phase.DESCEND and float(cmd.v_noise) > 1.0 + p.wave_off_v_margin:
+            self._v_excess_s += dt
+        else:
+            self._v_excess_s = 0.0
+        if self.phase in (Phase.CLIMB, Phase.WAVE_OFF) and self._climb is not None:
+            c0, dur, *_ = self._climb
+            tc = t - c0
+            self._climb_done = tc >= dur and (abs(float(cmd.e1_m)) <= p.climb_tolerance_m or tc >= dur + p.climb_timeout_s)
+        if self.phase is Phase.DESCEND and self.touchdown is None and rel_h <= self.cfg.vehicle.landing_gear_height_m + 0.02:
+            rel_v = float(self.link.deck.vel_ned_m_s[2] - pos.vel_ned_m_s[2]) if self.link.deck is not None else math.nan
+            self.touchdown = {"t_s": t, "e1_m": float(cmd.e1_m), "e2_m_s": float(cmd.e2_m_s), "rel_speed_m_s": rel_v,
+                              "lateral_error_m": float(np.hypot(*cmd.lateral_error_ned_m)),
+                              "v_noise": float(cmd.v_noise)}
+
+    # ------------------------------------------------------------------------------------------
+    # the state machine
+
+    def _inputs(self, now: float) -> Inputs:
+        p = self.profile
+        hb = self.link.heartbeat
+        t = self.link.telemetry_s
+        ap = self.ap_profile
+        landed = (self.link.landed_state == MAV_LANDED_STATE_ON_GROUND and self.link.landed_state_rx_s is not None
+                  and now - self.link.landed_state_rx_s < 1.5)
+        att_ok = self.link.attitude is not None and self.link.attitude_age_s() <= p.attitude_timeout_s
+        return Inputs(
+            phase_time_s=t - self._times.phase_start_tel_s,
+            link_ok=self.link.autopilot_age_s(now) <= p.heartbeat_timeout_s,
+            link_deadline_passed=hb is None and now - (now if self._start_wall is None else self._start_wall)
+            > self.cfg.link_timeout_s,
+            heartbeat_seen=hb is not None,
+            setup_done=self.setup_done,
+            setup_error=self.setup_error,
+            setup_elapsed_s=(now - self._first_hb_wall) if self._first_hb_wall is not None else 0.0,
+            telemetry_fresh=self.link.position is not None and att_ok,
+            deck_age_s=self.link.deck_age_s(),
+            invalid_s=self._invalid_s,
+            streamed_s=(t - self._stream_t0) if self._stream_t0 is not None else 0.0,
+            engaged=bool(hb is not None and ap is not None and ap.is_offboard(hb.custom_mode)),
+            armed=bool(hb is not None and hb.armed),
+            engage_error=self.engage_error,
+            climb_done=self._climb_done,
+            track_time_s=(t - self._track_t0) if self._track_t0 is not None else 0.0,
+            track_duration_s=self._track_duration,
+            attracted=self._track_t0 is not None and t - self._track_t0 >= self._attraction_s,
+            v_noise=float(self._last_cmd.v_noise) if self._last_cmd is not None else 0.0,
+            v_excess_s=self._v_excess_s,
+            contact_s=self._contact_s,
+            landed=landed,
+            disarm_error=self.disarm_error,
+            attempts=max(self.attempts, 1),
+        )
+
+    def _evaluate(self, now: float, cmd: Command | None = None) -> None:
+        self._last_eval_wall = now
+        for _ in range(3):  # a transition may enable another at once (bounded)
+            nxt, reason = transition(self.phase, self._inputs(now), self.profile)
+            if nxt is self.phase:
+                return
+            self._enter(nxt, reason, cmd)
+
+    def _enter(self, phase: Phase, reason: str, cmd: Command | None) -> None:
+        old = self.phase
+        t = self.link.telemetry_s
+        self.phase, self.phase_reason = phase, reason
+        self._times = _PhaseTimes(t, self.clock())
+        self.transitions.append((t, old.value, phase.value, reason))
+        text = f"{phase.value}: {reason}"
+        if severity_of(phase) == "warning" and phase is not Phase.FAILED:
+            log.warning("%s -> %s", old.value, text)
+        else:
+            log.info("%s -> %s", old.value, text)
+        self.link.send_statustext(text, MAV_SEVERITY_WARNING if severity_of(phase) == "warning" else MAV_SEVERITY_INFO)
+        pos, att = self.link.position, self.link.attitude
+        if phase is Phase.STREAM:
+            self._stream_t0 = t
+            if pos is not None:
+                self._hold_pos = np.array(pos.pos_ned_m, dtype=float)
+            if att is not None:
+                self.controller.reset(att.q_ned_to_frd)
+                self._yaw_hold = float(frames.yaw_of(att.q_ned_to_frd))
+        elif phase is Phase.ENGAGE:
+            self._start_task("engage", self._engage_task())
+        elif phase is Phase.CLIMB:
+            self.attempts += 1
+            self._start_climb(t, self.profile.hover_height_m, live=True)
+            self._start_transfer(t)
+        elif phase is Phase.TRACK:
+            self._track_t0 = t
+            self._track_duration = (self.profile.track_duration_s if self.attempts <= 1
+                                    else self.profile.retry_track_duration_s)
+            self._descent = self._make_descent()
+            e0 = self._current_error(t)
+            self._attraction_s = float(self.controller.monitor.attraction_time_s(np.array(e0)))
+            log.info("tracking: e0 = (%.3f m, %.3f m/s), attraction time (eq. 28) %.2f s", e0[0], e0[1], self._attraction_s)
+        elif phase is Phase.TOUCHDOWN:
+            self._start_task("disarm", self._disarm_task())
+        elif phase is Phase.WAVE_OFF:
+            self._track_t0 = None
+            self._start_climb(t, self.profile.safe_height_m, live=False)
+            self._start_transfer(t)
+        elif phase is Phase.FAILED:
+            if old.commanding and old is not Phase.TOUCHDOWN:  # never ask a vehicle on the deck to hold
+                self._request_hold_mode()
+
+    def _make_descent(self) -> refs.LandingDescent:
+        p = self.profile
+        return refs.LandingDescent(p.hover_height_m, p.final_height_m, self._track_duration, p.descent_duration_s,
+                                   p.pad_above_deck_m + p.final_sink_height_m, p.final_sink_rate_m_s,
+                                   p.final_sink_accel_m_s2)
+
+    def _current_error(self, t: float) -> tuple[float, float]:
+        pos, deck = self.link.position, self.link.deck
+        if pos is None or deck is None:
+            return (0.0, 0.0)
+        p = self.profile
+        h = refs.sigmoid_descent(0.0, p.hover_height_m, p.final_height_m, self._track_duration, p.descent_duration_s)
+        ds = -float(deck.pos_ned_m[2]) - p.pad_above_deck_m
+        return (-float(pos.pos_ned_m[2]) - ds - float(h.height_m), -float(pos.vel_ned_m_s[2]) + float(deck.vel_ned_m_s[2]) - float(h.rate_m_s))
+
+    def _start_climb(self, t: float, target_h: float, live: bool) -> None:
+        pos = self.link.position
+        p = self.profile
+        if pos is None:
+            return
+        if live and self.link.deck is not None and self._deck_fresh():
+            ds = -float(self.link.deck.pos_ned_m[2]) - p.pad_above_deck_m
+            dsdot = -float(self.link.deck.vel_ned_m_s[2])
+        else:
+            ds = self._deck_mean if self._deck_mean is not None else 0.0
+            dsdot = 0.0
+        h0 = -float(pos.pos_ned_m[2]) - ds
+        r0 = -float(pos.vel_ned_m_s[2]) - dsdot
+        dur = float(refs.climb_duration_s(h0, target_h, p.climb_speed_m_s, p.climb_min_duration_s))
+        self._climb = (t, dur, h0, r0, float(target_h))
+        self._climb_done = False
+
+    def _start_transfer(self, t: float) -> None:
+        pos = self.link.position
+        if pos is None:
+            return
+        if self.phase is Phase.WAVE_OFF or self.link.deck is None or not self._deck_fresh():
+            pad_xy = self._frozen_pad()[0][:2]
+        else:
+            pad_xy = self.link.deck.pos_ned_m[:2]
+        off0 = np.asarray(pos.pos_ned_m[:2], dtype=float) - np.asarray(pad_xy, dtype=float)
+        speed = self.profile.lateral_transfer_speed_m_s
+        dur = float(np.hypot(*off0)) / speed if speed > 0 else 0.0
+        if dur <= 1e-3:
+            self._transfer = None
+            return
+        self._transfer = (t, max(dur, 1.0), off0)
+
+    def _request_hold_mode(self) -> None:
+        ap = self.ap_profile
+        if ap is None:
+            return
+        self.link.command(MAV_CMD_DO_SET_MODE, (1, ap.hold_mode_param2, ap.hold_mode_param3),
+                          "DO_SET_MODE hold", attempts=2)
+
+    # ------------------------------------------------------------------------------------------
+    # logs and shutdown
+
+    def _record_identity(self) -> None:
+        if self.logs is None:
+            return
+        g = self.cfg.gains
+        self.logs.record_run(
+            started_wall=time.time(), k=[float(v) for v in g.k], impulse_bound_n_s=float(g.impulse_bound_n_s),
+            gains_sha256=getattr(g, "sha256", ""), **self.cfg.identity)
+
+    def _record_tick(self, t: float, pos: PositionSample, cmd: Command | None, valid: bool, latency_us: float) -> None:
+        if self.logs is None or self.logs.ticks is None:
+            return
+        row: dict[str, Any] = {"t_s": t, "time_boot_ms": pos.time_boot_ms, "phase": self.phase.value,
+                               "attempt": self.attempts, "valid": valid, "latency_us": latency_us,
+                               "deck_age_s": self.link.deck_age_s(),
+                               "x_m": float(pos.pos_ned_m[0]), "y_m": float(pos.pos_ned_m[1]), "z_m": float(pos.pos_ned_m[2]),
+                               "vx_m_s": float(pos.vel_ned_m_s[0]), "vy_m_s": float(pos.vel_ned_m_s[1]),
+                               "vz_m_s": float(pos.vel_ned_m_s[2]), "h_m": -float(pos.pos_ned_m[2])}
+        deck = self.link.deck
+        if deck is not None:
+            row.update(pad_x_m=float(deck.pos_ned_m[0]), pad_y_m=float(deck.pos_ned_m[1]),
+                       pad_z_m=float(deck.pos_ned_m[2]), pad_vz_m_s=float(deck.vel_ned_m_s[2]))
+        att = self.link.attitude
+        if att is not None:
+            r, pch, y = frames.euler_from_quat(att.q_ned_to_frd)
+            row.update(roll_deg=math.degrees(r), pitch_deg=math.degrees(pch), yaw_deg=math.degrees(y))
+        if cmd is not None:
+            q = cmd.q_ned_to_frd
+            rates = cmd.body_rates_frd_rad_s
+            ref = self._last_ref_values(t)
+            idle = self.phase is Phase.TOUCHDOWN
+            row.update(deck_m=float(cmd.deck_m), e1_m=float(cmd.e1_m), e2_m_s=float(cmd.e2_m_s),
+                       v_nominal=float(cmd.v_nominal), v_noise=float(cmd.v_noise), u_m_s2=float(cmd.u_m_s2),
+                       thrust_n=float(cmd.thrust_n), thrust=float(cmd.thrust),
+                       q_w=float(q[0]), q_x=float(q[1]), q_y=float(q[2]), q_z=float(q[3]),
+                       roll_sp_deg=math.degrees(float(cmd.roll_sp_rad)), pitch_sp_deg=math.degrees(float(cmd.pitch_sp_rad)),
+                       yaw_sp_deg=math.degrees(self._yaw_hold or 0.0),
+                       rate_x=float(rates[0]), rate_y=float(rates[1]), rate_z=float(rates[2]),
+                       lat_err_n_m=float(cmd.lateral_error_ned_m[0]), lat_err_e_m=float(cmd.lateral_error_ned_m[1]),
+                       wind_est_n_m_s2=float(cmd.wind_estimate_ned_m_s2[0]),
+                       wind_est_e_m_s2=float(cmd.wind_estimate_ned_m_s2[1]),
+                       # an idle (touchdown) tick's law output is not flown: no saturation to report
+                       tilt_limited=bool(cmd.tilt_limited) and not idle,
+                       thrust_saturated=bool(cmd.thrust_saturated) and not idle,
+                       thrust_clipped=bool(cmd.thrust_clipped) and not idle, **ref)
+        self.logs.ticks.write(row)
+
+    def _last_ref_values(self, t: float) -> dict[str, float]:
+        ref = self._last_ref
+        if ref is None:
+            return {}
+        return {"ref_h_m": float(ref.height_m), "ref_rate_m_s": float(ref.height_rate_m_s),
+                "ref_accel_m_s2": float(ref.height_accel_m_s2)}
+
+    def safe_setpoint(self) -> tuple[list[float], list[float], float]:
+        """Level attitude at the held heading, the hover thrust (the configured safe setpoint)."""
+        q = frames.quat_from_euler(0.0, 0.0, self._yaw_hold or 0.0)
+        return [float(v) for v in q], [0.0, 0.0, 0.0], float(self.thrust_map.hover_command)
+
+    def shutdown(self) -> None:
+        """Safe setpoint and hold mode if flying, then record the outcome and close the logs."""
+        was_flying = self.phase.commanding and self.phase is not Phase.TOUCHDOWN
+        try:
+            if was_flying and self._stop_requested:
+                q, r, thrust = self.safe_setpoint()
+                pos = self.link.position
+                tb = pos.time_boot_ms if pos is not None else 0
+                mask = self.ap_profile.type_mask if self.ap_profile else TYPE_MASK_IGNORE_BODY_RATES
+                for _ in range(3):
+                    self.link.send_setpoint(tb, q, r, thrust, mask)
+                self.link.send_statustext(f"companion stopping: {self.stop_reason}", MAV_SEVERITY_WARNING)
+                if self.ap_profile is not None:
+                    tx = self.link.command(MAV_CMD_DO_SET_MODE, (1, self.ap_profile.hold_mode_param2,
+                                                                 self.ap_profile.hold_mode_param3),
+                                           "DO_SET_MODE hold", attempts=2, timeout_s=0.25)
+                    self.link.wait(tx, max_wait_s=0.6)
+        except Exception:  # noqa: BLE001 - shutdown must finish
+            log.exception("during shutdown")
+        if self.exit_code is None:
+            self.exit_code = self._outcome()
+        self._record_outcome()
+        if self.logs is not None:
+            self.logs.close()
+
+    def _outcome(self) -> ExitCode:
+        if self.phase is Phase.DONE:
+            return ExitCode.LANDED
+        if self.phase is Phase.FAILED:
+            failed_from = self.transitions[-1][1] if self.transitions else Phase.WAIT_LINK.value
+            return ExitCode.LINK if failed_from == Phase.WAIT_LINK.value else ExitCode.ABORTED
+        return ExitCode.ABORTED
+
+    def _record_outcome(self) -> None:
+        if self.logs is None:
+            return
+        self.logs.record_run(
+            ended_wall=time.time(), phase=self.phase.value, reason=self.phase_reason, stop_reason=self.stop_reason,
+            exit_code=int(self.exit_code or 0), transitions=self.transitions, ticks=self.ticks,
+            tick_errors=self.tick_errors, attempts=self.attempts, touchdown=self.touchdown,
+            autopilot=self.thrust_map.kind.value, hover_thrust=self.thrust_map.hover_thrust,
+            hover_source=self.thrust_map.hover_source, controller=self.controller.counters.as_dict(),
+            link=self.link.health(), attraction_time_s=self._attraction_s)
+
+    def setup_state(self) -> str:
+        return "done" if self.setup_done else (self.setup_error or "pending")
+
+
+__all__ = ["Daemon", "DaemonConfig", "ExitCode", "TxState"]

@@ -1,0 +1,209 @@
+"""The companion's logs: a MAVLink telemetry log and a per-tick record of the controller.
+
+* ``<dir>/companion.tlog``: every MAVLink frame sent and received, each preceded by its wall
+  time as an 8-byte big-endian count of microseconds since the Unix epoch, the format pymavlink
+  writes and reads (``mavlogdump.py companion.tlog``).
+* ``<dir>/ticks.csv``: one row per control tick (:data:`TICK_FIELDS`), flushed row by row so
+  that a crash leaves a readable file whose last row is the last tick computed.
+* ``<dir>/run.json``: the run's identity (files with their SHA-256, autopilot, hover thrust,
+  versions), then its outcome and counters; rewritten atomically.
+
+No I/O in constructors: :meth:`TlogWriter.open` / :meth:`TickRecorder.open` open the files.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import logging
+import math
+import os
+import struct
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+log = logging.getLogger(__name__)
+
+TICK_FIELDS: tuple[str, ...] = (
+    "t_s", "time_boot_ms", "phase", "attempt",
+    "h_m", "deck_m", "ref_h_m", "ref_rate_m_s", "ref_accel_m_s2",
+    "e1_m", "e2_m_s", "v_nominal", "v_noise", "u_m_s2", "thrust_n", "thrust",
+    "q_w", "q_x", "q_y", "q_z", "roll_sp_deg", "pitch_sp_deg", "yaw_sp_deg",
+    "rate_x", "rate_y", "rate_z",
+    "roll_deg", "pitch_deg", "yaw_deg",
+    "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s",
+    "pad_x_m", "pad_y_m", "pad_z_m", "pad_vz_m_s",
+    "lat_err_n_m", "lat_err_e_m", "wind_est_n_m_s2", "wind_est_e_m_s2",
+    "tilt_limited", "thrust_saturated", "thrust_clipped", "valid", "deck_age_s", "latency_us",
+)
+"""Columns of ``ticks.csv`` (SI units as in the names; angles in degrees; ``thrust`` is the
+SET_ATTITUDE_TARGET field; ``latency_us`` the time from the LOCAL_POSITION_NED read to the
+setpoint sent)."""
+
+
+def sha256_of(path: str | Path) -> str:
+    """SHA-256 of a file's bytes (hex); ``""`` if it cannot be read."""
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return ""
+
+
+class TlogWriter:
+    """Writes MAVLink frames with 8-byte big-endian microsecond timestamps (pymavlink's .tlog)."""
+
+    def __init__(self, path: str | Path, clock=time.time, flush_every: int = 50):  # noqa: ANN001
+        self.path = Path(path)
+        self.clock = clock
+        self.flush_every = int(flush_every)
+        self._f = None
+        self._n = 0
+        self.frames = 0
+
+    def open(self) -> TlogWriter:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._f = open(self.path, "ab")  # noqa: SIM115 - closed in close()
+        return self
+
+    def write(self, frame: bytes) -> None:
+        if self._f is None or not frame:
+            return
+        usec = int(self.clock() * 1e6) & ~3
+        self._f.write(struct.pack(">Q", usec) + bytes(frame))
+        self.frames += 1
+        self._n += 1
+        if self._n >= self.flush_every:
+            self.flush()
+
+    def flush(self) -> None:
+        if self._f is not None:
+            self._f.flush()
+            self._n = 0
+
+    def close(self) -> None:
+        if self._f is not None:
+            self._f.flush()
+            self._f.close()
+            self._f = None
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, bool):
+        return "1" if v else "0"
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "nan"
+        return f"{v:.6g}"
+    return str(v)
+
+
+class TickRecorder:
+    """``ticks.csv``: one row per tick, each row flushed (a crash leaves every computed tick)."""
+
+    def __init__(self, path: str | Path, fields: tuple[str, ...] = TICK_FIELDS):
+        self.path = Path(path)
+        self.fields = fields
+        self._f = None
+        self.rows = 0
+
+    def open(self) -> TickRecorder:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        new = not self.path.exists() or self.path.stat().st_size == 0
+        self._f = open(self.path, "a", encoding="utf-8", newline="")  # noqa: SIM115 - closed in close()
+        if new:
+            self._f.write(",".join(self.fields) + "\n")
+            self._f.flush()
+        return self
+
+    def write(self, row: Mapping[str, Any]) -> None:
+        if self._f is None:
+            return
+        self._f.write(",".join(_fmt(row.get(k, "")) for k in self.fields) + "\n")
+        self._f.flush()
+        self.rows += 1
+
+    def close(self) -> None:
+        if self._f is not None:
+            self._f.flush()
+            try:
+                os.fsync(self._f.fileno())
+            except OSError:
+                pass
+            self._f.close()
+            self._f = None
+
+
+def read_ticks(path: str | Path) -> dict[str, list[float | str]]:
+    """Read ``ticks.csv`` into columns (numbers as floats, empty cells as NaN, the phase as text)."""
+    cols: dict[str, list[float | str]] = {}
+    with open(path, encoding="utf-8", newline="") as f:
+        reader = csv.DictReader(f)
+        for name in reader.fieldnames or []:
+            cols[name] = []
+        for row in reader:
+            for k, v in row.items():
+                if k is None:
+                    continue
+                if k == "phase":
+                    cols[k].append(v)
+                    continue
+                try:
+                    cols[k].append(float(v) if v not in ("", None) else math.nan)
+                except (TypeError, ValueError):
+                    cols[k].append(v)
+    return cols
+
+
+class RunRecord:
+    """``run.json``: identity and outcome of a run, rewritten atomically on each update."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.data: dict[str, Any] = {}
+
+    def update(self, **items: Any) -> None:
+        self.data.update(items)
+        self.save()
+
+    def save(self) -> None:
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = self.path.with_suffix(".json.tmp")
+            tmp.write_text(json.dumps(self.data, indent=2, sort_keys=True, default=str), encoding="utf-8")
+            os.replace(tmp, self.path)
+        except OSError as exc:
+            log.warning("cannot write %s: %s", self.path, exc)
+
+
+class RunLogs:
+    """The three logs of a run in one directory (``None`` directory: no files, nothing written)."""
+
+    def __init__(self, directory: str | Path | None):
+        self.directory = Path(directory) if directory is not None else None
+        self.tlog: TlogWriter | None = None
+        self.ticks: TickRecorder | None = None
+        self.run: RunRecord | None = None
+
+    def open(self) -> RunLogs:
+        if self.directory is None:
+            return self
+        self.directory.mkdir(parents=True, exist_ok=True)
+        self.tlog = TlogWriter(self.directory / "companion.tlog").open()
+        self.ticks = TickRecorder(self.directory / "ticks.csv").open()
+        self.run = RunRecord(self.directory / "run.json")
+        return self
+
+    def record_run(self, **items: Any) -> None:
+        if self.run is not None:
+            self.run.update(**items)
+
+    def close(self) -> None:
+        for obj in (self.tlog, self.ticks):
+            if obj is not None:
+                try:
+                    obj.close()
+                except OSError as exc:
+                    log.warning("closing a log: %s", exc)

@@ -1,0 +1,123 @@
+"""The landing profile: every number of the landing procedure, with its unit, in one frozen dataclass.
+
+The paper's Section IV.B profile ships as ``companion/data/profile_paper.yaml`` and is the
+default (:func:`load_profile`). The heights follow the paper's convention: ``H`` is the height
+of the vehicle above the deck's heave surface ``d_s`` (``e_1 = h - d_s - H``, Section II.C). The
+ship reports the landing pad, which sits ``pad_above_deck_m`` above that surface (paper: the pad
+is 1 m above the sea level that heaves as ``d_s``), so ``d_s = h_pad - pad_above_deck_m`` and
+``H = H_f = pad_above_deck_m`` puts the vehicle's reference point on the pad.
+
+Times of the landing (``track_duration_s``, ``descent_duration_s``, ...) run on the telemetry
+clock (LOCAL_POSITION_NED ``time_boot_ms``), so a lockstep simulation faster than real time
+flies the same profile. Link timeouts (``heartbeat_timeout_s``, ``command_timeout_s``) run on
+the wall clock.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from companion.params import DATA_DIR, load_params, param
+
+PAPER_PROFILE_PATH: Path = DATA_DIR / "profile_paper.yaml"
+
+
+@dataclass(frozen=True)
+class LandingProfile:
+    """The landing procedure (see ``companion/data/profile_paper.yaml`` for the paper's values)."""
+
+    # --- the paper's reference, eq. 33 ---
+    hover_height_m: float = param("m", gt=0.0, doc="H0: tracking height above the deck surface d_s")
+    final_height_m: float = param("m", ge=0.0, doc="Hf: final height above d_s (pad level = pad_above_deck_m)")
+    track_duration_s: float = param("s", ge=0.0, doc="t0 of eq. 33, counted from the start of tracking")
+    descent_duration_s: float = param("s", gt=0.0, doc="Delta t of eq. 33")
+    pad_above_deck_m: float = param("m", ge=0.0, doc="pad surface above the heave surface d_s")
+
+    # --- control and telemetry ---
+    control_rate_hz: float = param("Hz", ge=2.0, le=1000.0, doc="requested LOCAL_POSITION_NED / ATTITUDE_QUATERNION rate")
+    status_rate_hz: float = param("Hz", gt=0.0, le=50.0, doc="requested EXTENDED_SYS_STATE rate")
+    max_tick_dt_s: float = param("s", gt=0.0, doc="longest step the controller integrates over between ticks")
+
+    # --- lateral law (paper Section IV.B planar gains, Remark 1) ---
+    lateral_k1: tuple[float, float] = param("1/s", gt=0.0, length=2, doc="K1 (planar, diag)")
+    lateral_k2: tuple[float, float] = param("1/s", gt=0.0, length=2, doc="K2 (planar, diag)")
+    lateral_k3: tuple[float, float, float] = param("1/s", gt=0.0, length=3, doc="K3 (diag: north, east thrust-vector, yaw)")
+    lateral_k4: tuple[float, float, float] = param("1/s", gt=0.0, length=3, doc="K4 (diag, rate step; closed by the autopilot)")
+    lateral_adaptation_1_s2: float = param("1/s^2", ge=0.0, doc="gamma of the wind estimate d_hat_dot = gamma z2")
+    lateral_force_filter_s: float = param("s", ge=0.0, doc="low-pass of u + g that converts the lateral accelerations to tilt (0: use g)")
+    lateral_transfer_speed_m_s: float = param("m/s", ge=0.0, doc="mean speed of the smooth move over the pad (0: step)")
+    max_tilt_deg: float = param("deg", gt=0.0, lt=90.0, doc="tilt limit of the attitude setpoint and of the 1/cos division")
+
+    # --- thrust ---
+    hover_thrust_fallback: float = param("-", ge=0.0, lt=1.0, doc="hover thrust if the autopilot's parameter cannot be read (0: 1 / thrust_to_weight of the vehicle)")
+
+    # --- phases ---
+    stream_before_engage_s: float = param("s", ge=0.0, doc="setpoints streamed before asking for offboard / guided")
+    engage_timeout_s: float = param("s", gt=0.0, doc="time for the mode switch and arming to show in HEARTBEAT")
+    max_engage_attempts: int = param("-", ge=1, doc="mode-switch attempts before FAILED")
+    setup_timeout_s: float = param("s", gt=0.0, doc="time after the first HEARTBEAT for setup, telemetry and deck")
+    climb_speed_m_s: float = param("m/s", gt=0.0, doc="mean speed of the smooth climb to H0")
+    climb_min_duration_s: float = param("s", gt=0.0, doc="shortest climb (also the re-acquisition of the deck)")
+    climb_tolerance_m: float = param("m", gt=0.0, doc="|e1| that ends the climb once its reference is done")
+    climb_timeout_s: float = param("s", gt=0.0, doc="extra time after the climb reference for |e1| to settle")
+    safe_height_m: float = param("m", gt=0.0, doc="wave-off / hold height above the (mean) deck surface")
+    deck_mean_time_constant_s: float = param("s", gt=0.0, doc="low-pass of d_s used when flying on the vehicle's own state")
+    retry_track_duration_s: float = param("s", ge=0.0, doc="t0 of eq. 33 for a retry after a wave-off")
+    max_retries: int = param("-", ge=0, doc="landing attempts after the first, before HOLD")
+    descent_timeout_s: float = param("s", gt=0.0, doc="time after t0 + Delta t without contact before a wave-off")
+
+    # --- wave-off rules ---
+    deck_timeout_s: float = param("s", gt=0.0, doc="deck ODOMETRY age (telemetry clock) that makes the deck stale")
+    attitude_timeout_s: float = param("s", gt=0.0, doc="ATTITUDE_QUATERNION age (telemetry clock) that makes a tick invalid")
+    invalid_input_timeout_s: float = param("s", ge=0.0, doc="invalid ticks in a row (duration) that cause a wave-off")
+    wave_off_v_margin: float = param("-", ge=0.0, doc="wave-off when V (P_noise) > 1 + margin during the descent")
+    wave_off_persist_s: float = param("s", ge=0.0, doc="how long V must stay above 1 + margin")
+    attraction_sigma: float = param("-", gt=1.0, doc="sigma of eq. 28")
+
+    # --- touchdown ---
+    touchdown_height_m: float = param("m", gt=0.0, doc="contact zone: height of the vehicle's position above the pad")
+    touchdown_force_m_s2: float = param("m/s^2", gt=0.0, doc="contact: the pad's push on the vehicle (observed acceleration minus the thrust's) above this")
+    touchdown_confirm_s: float = param("s", ge=0.0, doc="contact must hold this long (or EXTENDED_SYS_STATE says on ground)")
+    touchdown_filter_s: float = param("s", ge=0.0, doc="low-pass of the contact observer and of the height above the pad")
+    final_sink_height_m: float = param("m", ge=0.0, doc="height above the pad below which eq. 33 gives way to a steady sink (0: pure eq. 33)")
+    final_sink_rate_m_s: float = param("m/s", gt=0.0, doc="the reference's sink rate through the pad")
+    final_sink_accel_m_s2: float = param("m/s^2", gt=0.0, doc="acceleration from the sigmoid's rate to the sink rate")
+    touchdown_idle_s: float = param("s", ge=0.0, doc="idle thrust before the disarm command")
+    disarm_timeout_s: float = param("s", gt=0.0, doc="time for the disarm to show in HEARTBEAT")
+
+    # --- link ---
+    heartbeat_timeout_s: float = param("s", gt=0.0, doc="wall time without any autopilot message: link lost")
+    command_timeout_s: float = param("s", gt=0.0, doc="COMMAND_ACK / PARAM_VALUE wait per attempt (wall)")
+    command_retries: int = param("-", ge=0, doc="resends of a COMMAND_LONG / PARAM_* without an answer")
+    vehicle_system_id: int = param("-", ge=1, le=255, doc="the vehicle's MAVLink system id (also the companion's)")
+    ship_system_id: int = param("-", ge=1, le=255, doc="the ship deck reference's system id")
+
+    def validate(self) -> str | None:
+        if self.final_height_m >= self.hover_height_m:
+            return (f"key final_height_m: expected a number below hover_height_m = {self.hover_height_m:g} (m), "
+                    f"got {self.final_height_m!r}")
+        if self.touchdown_height_m + self.pad_above_deck_m <= self.final_height_m:
+            return (f"key touchdown_height_m: expected pad_above_deck_m + touchdown_height_m above "
+                    f"final_height_m = {self.final_height_m:g} (m) so that the descent reaches contact, "
+                    f"got {self.touchdown_height_m!r}")
+        if self.vehicle_system_id == self.ship_system_id:
+            return (f"key ship_system_id: expected a system id other than vehicle_system_id = "
+                    f"{self.vehicle_system_id}, got {self.ship_system_id!r}")
+        return None
+
+    # Derived values -----------------------------------------------------------------------
+
+    @property
+    def control_period_s(self) -> float:
+        return 1.0 / self.control_rate_hz
+
+    @property
+    def max_tilt_rad(self) -> float:
+        return math.radians(self.max_tilt_deg)
+
+
+def load_profile(path: str | Path | None = None) -> LandingProfile:
+    """Load a landing profile (default: the paper's, ``companion/data/profile_paper.yaml``)."""
+    return load_params(path or PAPER_PROFILE_PATH, LandingProfile)

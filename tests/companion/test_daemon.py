@@ -1,0 +1,164 @@
+"""The daemon against a scripted fake autopilot and ship (in memory, simulated clock).
+
+Every phase of the landing, each wave-off cause as the daemon meets it, bad packets, the
+engage refusal, ArduPilot's GUID_OPTIONS, and the shutdown path.
+"""
+
+import dataclasses
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from companion.daemon import Daemon, DaemonConfig, ExitCode
+from companion.link import CompanionLink, LinkConfig, Transport
+from companion.logs import RunLogs, read_ticks
+from companion.params import load_vehicle
+from companion.profile import load_profile
+from companion.statemachine import Phase
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # --import-mode=importlib: the fakes beside us
+from companion_fakes import FakeWorld, WorldConfig, paper_gains, run_lockstep  # noqa: E402
+
+SHORT = dict(track_duration_s=3.0, descent_duration_s=15.0, retry_track_duration_s=2.0)
+
+
+def build(kind="px4", log_dir=None, link_timeout_s=5.0, world_kw=None, **profile_kw):
+    world = FakeWorld(WorldConfig(kind=kind, **(world_kw or {})))
+    prof = dataclasses.replace(load_profile(), **{**SHORT, **profile_kw})
+    clock = lambda: world.t  # noqa: E731 - the simulated clock stands in for the wall clock
+    logs = RunLogs(log_dir).open() if log_dir is not None else None
+    link = CompanionLink(Transport(world.companion_conn, tlog=logs.tlog if logs else None), None, LinkConfig(),
+                         clock=clock)
+    d = Daemon(DaemonConfig(prof, load_vehicle(), paper_gains(), link_timeout_s=link_timeout_s), link, logs, clock=clock)
+    d._start_wall = clock()
+    return d, world
+
+
+def phases(d):
+    return [tr[2] for tr in d.transitions]
+
+
+@pytest.mark.parametrize("kind", ["px4", "ardupilot"])
+def test_full_landing(kind, tmp_path):
+    d, w = build(kind, log_dir=tmp_path)
+    run_lockstep(d, w, 60.0)
+    d.shutdown()
+    assert phases(d) == ["STREAM", "ENGAGE", "CLIMB", "TRACK", "DESCEND", "TOUCHDOWN", "DONE"]
+    assert d.exit_code is ExitCode.LANDED
+    assert abs(w.touchdown_speed) < 0.2 and w.touchdown_lateral < 0.2
+    assert not w.armed
+    # the wire contract: every setpoint echoes a telemetry time, the monitor is published
+    assert len(w.sp_times) > 500 and all(t % 20 == 0 for t in w.sp_times)
+    assert {"ell_V", "ell_e1", "ell_e2"} <= set(w.named)
+    assert any("TOUCHDOWN" in t for t in w.texts)
+    assert (511, 32.0, 20000.0) in [(c, p1, p2) for c, p1, p2 in w.commands]
+    if kind == "ardupilot":
+        assert int(w.params["GUID_OPTIONS"][0]) & 8
+        assert (176, 1.0, 20.0) in w.commands
+    else:
+        assert (176, 1.0, 6.0) in w.commands
+    assert d.thrust_map.hover_source in ("MPC_THR_HOVER", "MOT_THST_HOVER")
+    cols = read_ticks(tmp_path / "ticks.csv")
+    assert len(cols["t_s"]) == d.ticks and cols["phase"][-1] in ("TOUCHDOWN", "DONE")
+    assert (tmp_path / "companion.tlog").stat().st_size > 10000
+    assert (tmp_path / "run.json").exists()
+
+
+def test_dead_link_fails_with_the_link_code():
+    d, w = build(world_kw=dict(send_heartbeat=False), link_timeout_s=2.0)
+    run_lockstep(d, w, 5.0)
+    d.shutdown()
+    assert d.phase is Phase.FAILED and "HEARTBEAT" in d.phase_reason
+    assert d.exit_code is ExitCode.LINK
+    assert w.t < 3.0
+
+
+def test_deck_outage_in_the_descent_waves_off_and_retries(tmp_path):
+    d, w = build()
+    run_lockstep(d, w, 60.0, stop_when=lambda d, w: d.phase is Phase.DESCEND and d.link.telemetry_s > 12.0)
+    w.cfg.deck_alive = False
+    run_lockstep(d, w, 3.0)
+    assert d.phase is Phase.WAVE_OFF and "deck data stale" in d.phase_reason
+    h_before = -w.pos[2]
+    w.cfg.deck_alive = True
+    run_lockstep(d, w, 60.0)
+    d.shutdown()
+    assert phases(d)[-5:] == ["CLIMB", "TRACK", "DESCEND", "TOUCHDOWN", "DONE"]
+    assert d.attempts == 2 and h_before > 0
+
+
+def test_error_leaving_the_ellipsoid_in_the_descent_waves_off():
+    d, w = build()
+    run_lockstep(d, w, 60.0, stop_when=lambda d, w: d.phase is Phase.DESCEND and d.link.telemetry_s > 12.0)
+    w.cfg.deck_offset_m = 1.5  # the deck sensor jumps: the measured e1 leaves P_noise
+    run_lockstep(d, w, 2.0, stop_when=lambda d, w: d.phase is Phase.WAVE_OFF)
+    assert d.phase is Phase.WAVE_OFF and "ellipsoid" in d.phase_reason
+
+
+def test_stale_attitude_is_invalid_input_and_waves_off():
+    d, w = build()
+    run_lockstep(d, w, 60.0, stop_when=lambda d, w: d.phase is Phase.TRACK)
+    w.cfg.attitude_alive = False
+    run_lockstep(d, w, 2.0, stop_when=lambda d, w: d.phase is Phase.WAVE_OFF)
+    assert d.phase is Phase.WAVE_OFF and "invalid input" in d.phase_reason
+
+
+def test_no_retries_left_holds():
+    d, w = build(max_retries=0)
+    run_lockstep(d, w, 60.0, stop_when=lambda d, w: d.phase is Phase.DESCEND)
+    w.cfg.deck_alive = False
+    run_lockstep(d, w, 30.0, stop_when=lambda d, w: d.phase is Phase.HOLD)
+    assert d.phase is Phase.HOLD
+    w.cfg.deck_alive = True
+    run_lockstep(d, w, 5.0)
+    assert d.phase is Phase.HOLD  # holds: no landing attempt is left
+    assert -w.pos[2] > 8.0
+
+
+def test_bad_packets_are_counted_and_never_stop_the_loop():
+    d, w = build()
+    run_lockstep(d, w, 60.0, stop_when=lambda d, w: d.phase is Phase.TRACK)
+    for _ in range(5):
+        w.nan_next = True
+        w.garbage_next = True
+        run_lockstep(d, w, 0.04)
+    run_lockstep(d, w, 60.0)
+    d.shutdown()
+    assert d.phase is Phase.DONE
+    assert d.link.rejected.get("LOCAL_POSITION_NED:not_finite", 0) >= 5
+    assert d.link.ap.counters["bad_data"] >= 1
+
+
+def test_offboard_refused_fails_after_the_attempts():
+    d, w = build(world_kw=dict(offboard_needs_stream_s=1e9))
+    run_lockstep(d, w, 40.0)
+    assert d.phase is Phase.FAILED and "refused" in d.phase_reason
+    assert sum(1 for c in w.commands if c[0] == 176) >= d.profile.max_engage_attempts
+    d.shutdown()
+    assert d.exit_code is ExitCode.ABORTED
+
+
+def test_ardupilot_guid_options_that_cannot_be_set_fail_the_setup():
+    d, w = build("ardupilot", world_kw=dict(param_set_works=False))
+    run_lockstep(d, w, 20.0)
+    d.shutdown()
+    assert d.phase is Phase.FAILED and "GUID_OPTIONS" in d.phase_reason
+    assert d.exit_code is ExitCode.LINK
+    assert w.mode == "hold"  # never engaged
+
+
+def test_stop_while_flying_sends_the_safe_setpoint_and_asks_for_hold(tmp_path):
+    d, w = build(log_dir=tmp_path)
+    run_lockstep(d, w, 60.0, stop_when=lambda d, w: d.phase is Phase.TRACK and d.link.telemetry_s > 6.0)
+    d.request_stop("signal SIGTERM")
+    d.shutdown()
+    w.receive()
+    q, rates, thrust, mask = w.sp
+    assert np.allclose(q, d.safe_setpoint()[0]) and thrust == pytest.approx(d.thrust_map.hover_command)
+    assert w.commands[-1][0] == 176 and w.commands[-1][2] == 4.0  # PX4 AUTO (.LOITER)
+    assert d.exit_code is ExitCode.ABORTED
+    cols = read_ticks(tmp_path / "ticks.csv")
+    assert len(cols["t_s"]) == d.ticks  # the last record is the last tick computed
+    assert cols["t_s"][-1] == pytest.approx(d.link.telemetry_s)

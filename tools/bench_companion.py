@@ -1,0 +1,235 @@
+"""Benchmarks of the companion: control computation per tick, and telemetry-in to setpoint-out
+latency on UDP loopback against the real ``companion`` process.
+
+    python tools/bench_companion.py                 # both, default sizes
+    python tools/bench_companion.py --ticks 20000 --latency-seconds 30
+    python tools/bench_companion.py --skip-latency
+
+Targets (issue 6): control computation median < 100 us per tick; latency p99 < 1 ms.
+
+1. **Control**: :meth:`companion.control.law.LandingController.update` with batch shape ``()``
+   (the daemon's), on varied inputs; also a batch of 500 (the campaign's) per call.
+2. **Latency**: this script plays a minimal PX4 (HEARTBEAT, COMMAND_ACK, PARAM_VALUE, and at
+   ``--rate`` Hz the frame deck ODOMETRY, ATTITUDE_QUATERNION, LOCAL_POSITION_NED as the
+   simulator sends it) on a UDP socket; ``companion`` runs as its own process with its logs on.
+   Latency is the wall time from the LOCAL_POSITION_NED datagram leaving this process to the
+   SET_ATTITUDE_TARGET echoing its ``time_boot_ms`` arriving back (measured with raw sockets,
+   before any parsing on this side). It includes the companion's parsing, its tick, its send.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import select
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+
+def bench_control(n_ticks: int) -> dict[str, float]:
+    from companion import frames
+    from companion.autopilot import AutopilotKind
+    from companion.control.law import LandingController, Measurement, Reference
+    from companion.control.reference import landing_descent
+    from companion.control.thrust import ThrustMapping
+    from companion.gainfile import default_gain_file_path, load_gain_file
+    from companion.params import load_vehicle
+    from companion.profile import load_profile
+
+    gains, veh, prof = load_gain_file(default_gain_file_path()), load_vehicle(), load_profile()
+    ctl = LandingController(gains, veh, prof, ThrustMapping(AutopilotKind.PX4, 0.5, veh.mass_kg))
+    rng = np.random.default_rng(0)
+    samples = []
+    for _ in range(256):
+        q = frames.quat_from_euler(rng.normal() * 0.05, -0.26 + rng.normal() * 0.05, 0.1)
+        samples.append(Measurement(np.array([1.0, 1.0, -10.0]) + rng.normal(size=3) * 0.1, rng.normal(size=3) * 0.2, q,
+                                   np.array([0.0, 0.0, -1.5]) + rng.normal(size=3) * 0.05, rng.normal(size=3) * 0.3))
+    ctl.reset(samples[0].q_ned_to_frd)
+    times = np.empty(n_ticks)
+    for i in range(n_ticks):
+        t = 0.02 * i
+        h = landing_descent(t % 90.0, 10.0, 1.0, 50.0, 30.0, 1.25, 0.15, 0.5)
+        ref = Reference(h.height_m, h.rate_m_s, h.accel_m_s2, np.float64(0.1))
+        m = samples[i % len(samples)]
+        t0 = time.perf_counter()
+        ctl.update(t, m, ref)
+        times[i] = time.perf_counter() - t0
+    # the campaign's shape: 500 landings per call
+    nb = 500
+    bctl = LandingController(gains, veh, prof, ThrustMapping(AutopilotKind.PX4, 0.5, veh.mass_kg), batch_shape=(nb,))
+    q = frames.quat_from_euler(rng.normal(size=nb) * 0.05, -0.26 + rng.normal(size=nb) * 0.05, np.zeros(nb))
+    bm = Measurement(rng.normal(size=(nb, 3)) + [1, 1, -10], rng.normal(size=(nb, 3)), q,
+                     rng.normal(size=(nb, 3)) * 0.05 + [0, 0, -1.5], rng.normal(size=(nb, 3)) * 0.3)
+    bref = Reference(np.full(nb, 10.0), np.zeros(nb), np.zeros(nb), np.zeros(nb))
+    bctl.reset(q)
+    bt = []
+    for i in range(200):
+        t0 = time.perf_counter()
+        bctl.update(0.02 * i, bm, bref)
+        bt.append(time.perf_counter() - t0)
+    return {"median_us": float(np.median(times) * 1e6), "p99_us": float(np.percentile(times, 99) * 1e6),
+            "batch500_median_us": float(np.median(bt) * 1e6)}
+
+
+class FakePx4:
+    """Just enough PX4 for the companion to reach its control loop (raw UDP, pymavlink encoding)."""
+
+    def __init__(self, port: int):
+        from companion.mav import mavlink2
+
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self.dest = ("127.0.0.1", port)
+
+        class _Buf:
+            def __init__(self):
+                self.data = b""
+
+            def write(self, b):
+                self.data += bytes(b)
+
+        self._buf = _Buf()
+        self.ap = mavlink2.MAVLink(self._buf, srcSystem=1, srcComponent=1)
+        self.ship = mavlink2.MAVLink(self._buf, srcSystem=2, srcComponent=1)
+        self.parser = mavlink2.MAVLink(None, srcSystem=255, srcComponent=0)
+        self.parser.robust_parsing = True
+        self.mode = (4 << 16) | (3 << 24)
+        self.nan = [math.nan] * 21
+
+    def _send(self, build) -> float:
+        self._buf.data = b""
+        build()
+        data = self._buf.data
+        t = time.perf_counter()
+        self.sock.sendto(data, self.dest)
+        return t
+
+    def heartbeat(self) -> None:
+        self._send(lambda: self.ap.heartbeat_send(2, 12, 1 | 128, self.mode, 4))
+        self._send(lambda: self.ship.heartbeat_send(11, 8, 0, 0, 4))
+
+    def frame(self, t_ms: int, heave: float) -> float:
+        self._send(lambda: self.ship.odometry_send(t_ms * 1000, 1, 1, 0.0, 0.0, -(heave + 1.0), [1, 0, 0, 0],
+                                                   0.0, 0.0, 0.0, 0, 0, 0, self.nan, self.nan, 0, 0, 100))
+        self._send(lambda: self.ap.attitude_quaternion_send(t_ms, 0.9914, 0.0, -0.1305, 0.0, 0.0, 0.0, 0.0))
+        return self._send(lambda: self.ap.local_position_ned_send(t_ms, 1.0, 1.0, -(heave + 10.0), 0.0, 0.0, 0.0))
+
+    def handle(self, data: bytes, latencies: dict[int, float]) -> int | None:
+        """Answer what the companion asked; return the echoed time of a SET_ATTITUDE_TARGET."""
+        echoed = None
+        try:
+            msgs = self.parser.parse_buffer(data) or []
+        except Exception:  # noqa: BLE001
+            return None
+        for m in msgs:
+            t = m.get_type()
+            if t == "SET_ATTITUDE_TARGET":
+                echoed = int(m.time_boot_ms)
+            elif t == "COMMAND_LONG":
+                if m.command == 176:
+                    self.mode = 6 << 16
+                self._send(lambda m=m: self.ap.command_ack_send(m.command, 0))
+            elif t == "PARAM_REQUEST_READ":
+                self._send(lambda m=m: self.ap.param_value_send(m.param_id.encode(), 0.5, 9, 1, 0))
+        return echoed
+
+
+def bench_latency(seconds: float, rate_hz: float) -> dict[str, float]:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    fake = FakePx4(port)
+    logdir = tempfile.mkdtemp(prefix="bench_companion_")
+    proc = subprocess.Popen([sys.executable, "-m", "companion", "--autopilot", f"udpin:127.0.0.1:{port}",
+                             "--log", logdir, "--link-timeout", "10"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    sent: dict[int, float] = {}
+    lat: list[float] = []
+    try:
+        time.sleep(0.5)  # the companion binds its socket
+        period = 1.0 / rate_hz
+        t_start = time.perf_counter()
+        next_frame = t_start
+        next_hb = t_start
+        k = 0
+        while time.perf_counter() - t_start < seconds + 2.0:
+            now = time.perf_counter()
+            if now >= next_hb:
+                fake.heartbeat()
+                next_hb += 1.0
+            if now >= next_frame:
+                t_ms = 20 * k + 20
+                sent[t_ms] = fake.frame(t_ms, 0.5 * math.sin(0.7 * k * period))
+                k += 1
+                next_frame += period
+            r, _, _ = select.select([fake.sock], [], [], max(0.0, min(next_frame, next_hb) - time.perf_counter()))
+            if r:
+                data, _ = fake.sock.recvfrom(65535)
+                t_rx = time.perf_counter()
+                echoed = fake.handle(data, {})
+                if echoed is not None and echoed in sent:
+                    if time.perf_counter() - t_start > 2.0:  # skip the start-up
+                        lat.append(t_rx - sent.pop(echoed))
+                    else:
+                        sent.pop(echoed)
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+        fake.sock.close()
+    a = np.array(lat) * 1e6
+    return {"samples": float(a.size), "median_us": float(np.median(a)) if a.size else math.nan,
+            "p99_us": float(np.percentile(a, 99)) if a.size else math.nan,
+            "max_us": float(np.max(a)) if a.size else math.nan, "log_dir": logdir}
+
+
+def _cpu_busy() -> tuple[float, float] | None:
+    """(busy, total) jiffies of all CPUs from /proc/stat (Linux), to report the machine's load."""
+    try:
+        f = [float(x) for x in open("/proc/stat").readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    idle = f[3] + (f[4] if len(f) > 4 else 0.0)
+    return sum(f) - idle, sum(f)
+
+
+def _load_since(start: tuple[float, float] | None) -> str:
+    end = _cpu_busy()
+    if start is None or end is None or end[1] <= start[1]:
+        return "machine load unknown"
+    return f"machine busy {100.0 * (end[0] - start[0]) / (end[1] - start[1]):.0f} % of {os.cpu_count()} CPUs meanwhile"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--ticks", type=int, default=10000, help="control ticks timed [10000]")
+    ap.add_argument("--latency-seconds", type=float, default=20.0, help="seconds of 50 Hz loopback traffic [20]")
+    ap.add_argument("--rate", type=float, default=50.0, help="telemetry rate of the fake autopilot (Hz) [50]")
+    ap.add_argument("--skip-latency", action="store_true")
+    args = ap.parse_args(argv)
+    load0 = _cpu_busy()
+    c = bench_control(args.ticks)
+    print(f"control per tick (batch ()):  median {c['median_us']:7.1f} us   p99 {c['p99_us']:7.1f} us   "
+          f"(target median < 100 us; {_load_since(load0)})")
+    print(f"control per call (batch 500): median {c['batch500_median_us']:7.1f} us "
+          f"({c['batch500_median_us'] / 500:.2f} us per landing)")
+    if not args.skip_latency:
+        load0 = _cpu_busy()
+        r = bench_latency(args.latency_seconds, args.rate)
+        print(f"loopback latency LOCAL_POSITION_NED -> SET_ATTITUDE_TARGET: median {r['median_us']:7.1f} us   "
+              f"p99 {r['p99_us']:7.1f} us   max {r['max_us']:7.1f} us   ({int(r['samples'])} frames; "
+              f"target p99 < 1000 us; {_load_since(load0)})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
