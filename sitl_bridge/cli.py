@@ -51,6 +51,47 @@ def _int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
 
 
+def _share(text: str) -> float:
+    v = _float(text)
+    if not 0.0 <= v <= 1.0:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a share in 0..1")
+    return v
+
+
+def _nonneg(text: str) -> float:
+    v = _float(text)
+    if v < 0.0:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a number >= 0")
+    return v
+
+
+def _positive(text: str) -> float:
+    v = _float(text)
+    if v <= 0.0:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a number > 0")
+    return v
+
+
+def _outage(text: str) -> tuple[float, float]:
+    parts = text.replace(":", ",").split(",")
+    if len(parts) != 2:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected START_S,DURATION_S (s, simulation time)")
+    start, dur = (_float(p) for p in parts)
+    if start < 0 or dur <= 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected START_S >= 0 and DURATION_S > 0 (s)")
+    return start, dur
+
+
+def _systems(text: str) -> tuple[int, ...]:
+    try:
+        ids = tuple(int(p) for p in text.split(",") if p.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected system ids such as 1,2") from None
+    if not ids or not all(1 <= i <= 255 for i in ids):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected system ids in 1..255, e.g. 1,2")
+    return ids
+
+
 def _triple(text: str) -> tuple[float, float, float]:
     parts = text.split(",")
     if len(parts) != 3:
@@ -126,6 +167,45 @@ def build_parser() -> argparse.ArgumentParser:
                         "disarmed on the pad")
     w.add_argument("--initial-pos", type=_triple, default=(1.0, 1.0, -10.0),
                    help="start position N,E,D in the local NED frame (m)")
+    f = p.add_argument_group(
+        "link faults (docs/safety.md; times are simulation time, deterministic in lockstep)")
+    f.add_argument("--faults", default=None, metavar="FILE.yaml",
+                   help="fault plan: per direction (to_companion, from_companion, both) rules of "
+                        "loss, bursts, delay, jitter, duplication, reordering and outages, "
+                        "optionally per system id (default: none)")
+    f.add_argument("--loss", type=_share, default=0.0,
+                   help="shorthand rule: share of frames lost (0..1)")
+    f.add_argument("--burst-length", type=_nonneg, default=0.0,
+                   help="mean run of consecutive losses in frames (>= 1, simple Gilbert model; "
+                        "0: independent losses)")
+    f.add_argument("--delay-ms", type=_nonneg, default=0.0, help="fixed delay of every frame (ms)")
+    f.add_argument("--jitter-ms", type=_nonneg, default=0.0,
+                   help="random extra delay per frame (ms; see --jitter-dist)")
+    f.add_argument("--jitter-dist", choices=("uniform", "normal", "exponential"), default="uniform",
+                   help="jitter: uniform on [0, J], |N(0, J^2)|, or exponential of mean J")
+    f.add_argument("--duplicate", type=_share, default=0.0, help="share of frames sent twice (0..1)")
+    f.add_argument("--reorder", type=_share, default=0.0,
+                   help="share of frames held back --reorder-ms so that later ones overtake them")
+    f.add_argument("--reorder-ms", type=_positive, default=10.0, help="hold-back of a reordered frame (ms)")
+    f.add_argument("--outage", type=_outage, action="append", default=None, metavar="START_S,DURATION_S",
+                   help="drop every frame in this window of simulation time (repeatable) "
+                        "(default: none)")
+    f.add_argument("--fault-direction", choices=("both", "to-companion", "from-companion"),
+                   default="both", help="which direction the shorthand rule applies to")
+    f.add_argument("--fault-systems", type=_systems, default=None, metavar="IDS",
+                   help="restrict the shorthand rule to frames from these system ids, e.g. 2 "
+                        "for the ship's (default: all)")
+    f.add_argument("--fault-seed", type=_int, default=None,
+                   help="seed of the fault draws (default: the plan's seed, else --seed)")
+    sg = p.add_argument_group("security and health")
+    sg.add_argument("--signing-key", default=None, metavar="FILE",
+                    help="MAVLink 2 signing key (32 raw bytes or 64 hex digits, mode 0600): the "
+                         "autopilot and the ship sign what they send; unsigned frames other than "
+                         "HEARTBEAT, RADIO_STATUS, ADSB_VEHICLE, COLLISION, wrong-key and replayed "
+                         "frames are rejected and counted (default: signing off)")
+    sg.add_argument("--health-period", type=_nonneg, default=5.0,
+                    help="period (s, simulation time) of the health report once input has been "
+                         "rejected: NAMED_VALUE_INT rx_bad and a STATUSTEXT (0: off)")
     o = p.add_argument_group("output")
     o.add_argument("--record", default=None, metavar="DIR",
                    help="write the ground-truth record of the run (sitl_bridge.record: a "
@@ -141,7 +221,14 @@ def build(args: argparse.Namespace, links: dict[str, Any] | None = None) -> tupl
     ``links`` replaces the UDP links of ``--url`` / ``--ship-url`` (``{"autopilot": Link,
     "ship": Link}``, see :class:`sitl_bridge.server.Link`): a fault injector or a test harness."""
     from companion.params import load_vehicle
+    from companion.signing import (
+        PX4_UNSIGNED_ALLOWED,
+        load_signing_key,
+        make_allow_unsigned_callback,
+    )
     from sitl_bridge.clock import ClockConfig, ClockMode, SimClock
+    from sitl_bridge.faults import wrap_links
+    from sitl_bridge.links import UdpLink
     from sitl_bridge.personas import AutopilotType
     from sitl_bridge.sea import paper_sea, sea_state
     from sitl_bridge.server import ServerConfig, SitlServer, WorldPlant
@@ -182,14 +269,52 @@ def build(args: argparse.Namespace, links: dict[str, Any] | None = None) -> tupl
                         ship_url=args.ship_url, sysid=args.sysid, ship_sysid=args.ship_sysid,
                         ship_odometry_rate_hz=args.ship_rate_hz,
                         autopilot_rate_hz=args.autopilot_rate_hz,
-                        start_airborne=args.start == "airborne")
+                        start_airborne=args.start == "airborne",
+                        health_period_s=getattr(args, "health_period", 5.0))
+    plan = fault_plan(args)
+    key = load_signing_key(args.signing_key) if getattr(args, "signing_key", None) else None
     ccfg = ClockConfig(mode=ClockMode.parse(args.clock), speedup=args.speedup,
                        lockstep_timeout_s=args.lockstep_timeout, duration_s=args.duration)
     world = World(wcfg)
     plant = WorldPlant(world, outer_rate_hz=args.outer_rate_hz)
     recorder = _make_recorder(args.record, world, scfg, args) if args.record else None
+    if not plan.empty:
+        if links is None:
+            ap_link = UdpLink(scfg.url, name="autopilot")
+            links = {"autopilot": ap_link,
+                     "ship": UdpLink(scfg.ship_url, name="ship") if scfg.ship_url else ap_link}
+        seed = args.fault_seed if getattr(args, "fault_seed", None) is not None else \
+            plan.seed if plan.seed is not None else args.seed
+        if seed < 0:
+            raise ConfigError(f"--fault-seed {seed!r}: expected an integer >= 0")
+        links = wrap_links(links, plan, seed)
+        log.info("link faults: %d rule(s) to the companion, %d from it, seed %d",
+                 len(plan.to_companion), len(plan.from_companion), seed)
     server = SitlServer(scfg, plant, vehicle, clock=SimClock(ccfg), links=links, recorder=recorder)
+    if key is not None:
+        server.setup_signing(key, allow_unsigned=make_allow_unsigned_callback(PX4_UNSIGNED_ALLOWED))
     return server, world
+
+
+def fault_plan(args: argparse.Namespace) -> Any:
+    """The fault plan of ``--faults FILE`` followed by the shorthand rule of ``--loss``,
+    ``--jitter-ms`` ... (empty if neither); raises FaultPlanError (one line) if invalid."""
+    from sitl_bridge.faults import FaultPlan, load_fault_plan, shorthand_plan, shorthand_rule
+
+    plan = load_fault_plan(args.faults) if getattr(args, "faults", None) else FaultPlan()
+    rule = shorthand_rule(loss=getattr(args, "loss", 0.0),
+                          burst_length=getattr(args, "burst_length", 0.0),
+                          delay_ms=getattr(args, "delay_ms", 0.0),
+                          jitter_ms=getattr(args, "jitter_ms", 0.0),
+                          jitter=getattr(args, "jitter_dist", "uniform"),
+                          duplicate=getattr(args, "duplicate", 0.0),
+                          reorder=getattr(args, "reorder", 0.0),
+                          reorder_ms=getattr(args, "reorder_ms", 10.0),
+                          outages=getattr(args, "outage", None) or (),
+                          systems=getattr(args, "fault_systems", None) or (),
+                          source="fault options (--loss, --jitter-ms, ...)")
+    direction = str(getattr(args, "fault_direction", "both")).replace("-", "_")
+    return plan.merged(shorthand_plan(rule, direction))
 
 
 class ServerRecord:
@@ -266,8 +391,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         server.close()  # flushes and closes the record
         for s, h in old.items():
             signal.signal(s, h)
-    rejected = {k: v for k, v in stats.items() if k.startswith(("rx_bad", "rx_unknown", "rx_mavlink1",
-                                                                 "rx_truncated", "setpoint_rejected"))}
+    from sitl_bridge.health import is_rejection
+
+    rejected = {k: v for k, v in stats.items() if v and is_rejection(k)}
     log.info("stopped at t=%.3f s simulated; rejected input: %s", server.time_s, rejected or "none")
     return 0
 

@@ -158,6 +158,21 @@ class SimClock:
             return now
         return deadline
 
+    def wall_at_sim(self, sim_s: float) -> float | None:
+        """The wall time at which simulation time ``sim_s`` is due under the current pacing
+        (no side effect, unlike :meth:`wall_deadline`); None when the clock does not pace."""
+        speed = self.speed
+        if speed is None or not self._anchor_valid:
+            return None
+        return self._anchor_wall_s + (float(sim_s) - self._anchor_sim_s) / speed
+
+    def sim_at_wall(self, wall_s: float) -> float | None:
+        """The simulation time the pacing maps wall time ``wall_s`` to; None when unpaced."""
+        speed = self.speed
+        if speed is None or not self._anchor_valid:
+            return None
+        return self._anchor_sim_s + (float(wall_s) - self._anchor_wall_s) * speed
+
     def finished(self, sim_s: float) -> bool:
         d = self.config.duration_s
         return d is not None and sim_s >= d - 1e-9
