@@ -26,6 +26,15 @@ Array = NDArray[np.float64]
 IDENTITY_QUAT: Array = np.array([1.0, 0.0, 0.0, 0.0])
 
 
+def _last_axis_stack(parts):
+    """Stack components on a new last axis; plain floats give a (n,) array without 0-d arithmetic
+    (keeps one control tick cheap), arrays broadcast and stack."""
+    if not any(isinstance(p, np.ndarray) and p.ndim for p in parts):
+        return np.array([float(p) for p in parts])
+    return np.stack(np.broadcast_arrays(*parts), axis=-1)
+
+
+
 def quat_multiply(p: ArrayLike, q: ArrayLike) -> Array:
     """Hamilton product ``p ⊗ q`` of scalar-first quaternions."""
     p = np.asarray(p, dtype=float)
@@ -127,18 +136,18 @@ def quat_from_rotation(r_frd_to_ned: ArrayLike) -> Array:
 
 def quat_from_euler(roll_rad: ArrayLike, pitch_rad: ArrayLike, yaw_rad: ArrayLike) -> Array:
     """``q_ned_to_frd`` from Z-Y-X Euler angles (paper eq. 3 order)."""
-    cr, sr = np.cos(0.5 * np.asarray(roll_rad, float)), np.sin(0.5 * np.asarray(roll_rad, float))
-    cp, sp = np.cos(0.5 * np.asarray(pitch_rad, float)), np.sin(0.5 * np.asarray(pitch_rad, float))
-    cy, sy = np.cos(0.5 * np.asarray(yaw_rad, float)), np.sin(0.5 * np.asarray(yaw_rad, float))
-    return np.stack(
-        [
-            cr * cp * cy + sr * sp * sy,
-            sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy,
-        ],
-        axis=-1,
-    )
+    phi = np.asarray(roll_rad, float)[()]
+    th = np.asarray(pitch_rad, float)[()]
+    psi = np.asarray(yaw_rad, float)[()]
+    cr, sr = np.cos(0.5 * phi), np.sin(0.5 * phi)
+    cp, sp = np.cos(0.5 * th), np.sin(0.5 * th)
+    cy, sy = np.cos(0.5 * psi), np.sin(0.5 * psi)
+    return _last_axis_stack((
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    ))
 
 
 def euler_from_quat(q_ned_to_frd: ArrayLike) -> tuple[Array, Array, Array]:
@@ -187,13 +196,13 @@ def euler_rates_from_body_rates(roll_rad: ArrayLike, pitch_rad: ArrayLike, omega
 
 def body_rates_from_euler_rates(roll_rad: ArrayLike, pitch_rad: ArrayLike, euler_rates_rad_s: ArrayLike) -> Array:
     """Inverse of eq. 3: body rates ``(p, q, r)`` from ``(phi_dot, theta_dot, psi_dot)``."""
-    phi = np.asarray(roll_rad, float)
-    th = np.asarray(pitch_rad, float)
+    phi = np.asarray(roll_rad, float)[()]
+    th = np.asarray(pitch_rad, float)[()]
     e = np.asarray(euler_rates_rad_s, float)
-    dphi, dth, dpsi = e[..., 0], e[..., 1], e[..., 2]
+    dphi, dth, dpsi = e[..., 0][()], e[..., 1][()], e[..., 2][()]
     sphi, cphi, sth, cth = np.sin(phi), np.cos(phi), np.sin(th), np.cos(th)
-    return np.stack(
-        [dphi - sth * dpsi, cphi * dth + sphi * cth * dpsi, -sphi * dth + cphi * cth * dpsi], axis=-1
+    return _last_axis_stack(
+        (dphi - sth * dpsi, cphi * dth + sphi * cth * dpsi, -sphi * dth + cphi * cth * dpsi)
     )
 
 
@@ -221,21 +230,10 @@ def height_m_from_z_ned_m(z_ned_m: ArrayLike) -> Array:
     return -np.asarray(z_ned_m, dtype=float)
 
 
-# --- Fast paths for the controller's tick (added by the companion daemon's task) -------------
-# Same conventions as above; they return numpy scalars / small arrays without 0-d array
-# arithmetic when the inputs carry no batch dimension, which keeps one control tick of the
-# daemon cheap (tools/bench_companion.py), and work unchanged on batches.
-
-
-def _last_axis_stack(parts):
-    if not any(isinstance(p, np.ndarray) and p.ndim for p in parts):
-        return np.array([float(p) for p in parts])
-    return np.stack(np.broadcast_arrays(*parts), axis=-1)
-
-
 def body_z_axis_and_yaw(q_ned_to_frd: ArrayLike) -> tuple[Array, Array]:
     """``(b3, yaw)``: the body z axis in NED (third column of :func:`rotation_frd_to_ned`,
-    ``b3[..., 2] = cos(phi) cos(theta)``) and the Z-Y-X yaw of :func:`euler_from_quat`."""
+    ``b3[..., 2] = cos(phi) cos(theta)``) and the Z-Y-X yaw of :func:`euler_from_quat`, without
+    building the whole matrix (the controller's tick needs only these)."""
     q = np.asarray(q_ned_to_frd, dtype=float)
     w, x, y, z = q[..., 0][()], q[..., 1][()], q[..., 2][()], q[..., 3][()]
     b3 = _last_axis_stack((2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)))
@@ -246,19 +244,9 @@ def body_z_axis_and_yaw(q_ned_to_frd: ArrayLike) -> tuple[Array, Array]:
 def quat_and_body_rates_from_euler(roll_rad: ArrayLike, pitch_rad: ArrayLike, yaw_rad: ArrayLike,
                                    roll_rate: ArrayLike, pitch_rate: ArrayLike,
                                    yaw_rate: ArrayLike) -> tuple[Array, Array]:
-    """:func:`quat_from_euler` and :func:`body_rates_from_euler_rates` (inverse of eq. 3) in one
-    call sharing the trigonometry: ``(q_ned_to_frd (..., 4), omega_frd (..., 3))``."""
-    phi = np.asarray(roll_rad, float)[()]
-    th = np.asarray(pitch_rad, float)[()]
-    psi = np.asarray(yaw_rad, float)[()]
-    cr, sr = np.cos(0.5 * phi), np.sin(0.5 * phi)
-    cp, sp = np.cos(0.5 * th), np.sin(0.5 * th)
-    cy, sy = np.cos(0.5 * psi), np.sin(0.5 * psi)
-    q = _last_axis_stack((cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-                          cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy))
-    dphi = np.asarray(roll_rate, float)[()]
-    dth = np.asarray(pitch_rate, float)[()]
-    dpsi = np.asarray(yaw_rate, float)[()]
-    sphi, cphi, sth, cth = np.sin(phi), np.cos(phi), np.sin(th), np.cos(th)
-    omega = _last_axis_stack((dphi - sth * dpsi, cphi * dth + sphi * cth * dpsi, -sphi * dth + cphi * cth * dpsi))
-    return q, omega
+    """:func:`quat_from_euler` and :func:`body_rates_from_euler_rates` in one call:
+    ``(q_ned_to_frd (..., 4), omega_frd (..., 3))``."""
+    rates = _last_axis_stack((np.asarray(roll_rate, float)[()], np.asarray(pitch_rate, float)[()],
+                              np.asarray(yaw_rate, float)[()]))
+    return (quat_from_euler(roll_rad, pitch_rad, yaw_rad),
+            body_rates_from_euler_rates(roll_rad, pitch_rad, rates))
