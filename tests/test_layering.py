@@ -4,8 +4,9 @@ only, and imports neither the simulator nor the design side."""
 import ast
 import subprocess
 import sys
-import tomllib
 from pathlib import Path
+
+import tomllib
 
 ROOT = Path(__file__).resolve().parents[1]
 FORBIDDEN_IN_RUNTIME = {"sitl_bridge", "gains", "tools", "cvxpy", "matplotlib", "dask", "distributed"}
@@ -50,8 +51,8 @@ def test_importing_the_runtime_loads_no_heavy_optional_package():
         "for m in pkgutil.walk_packages(companion.__path__, 'companion.'):\n"
         "    if m.name.endswith('__main__'): continue\n"
         "    importlib.import_module(m.name)\n"
-        "bad = sorted(k for k in sys.modules if k.split('.')[0] in %r)\n"
-        "print(','.join(bad))\n" % (FORBIDDEN_IN_RUNTIME,)
+        f"bad = sorted(k for k in sys.modules if k.split('.')[0] in {FORBIDDEN_IN_RUNTIME!r})\n"
+        f"print(','.join(bad))\n"
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr

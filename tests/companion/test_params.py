@@ -32,7 +32,7 @@ def test_table_one_vehicle_loads():
     [
         (GOOD.replace("mass_kg: 1.25", "mass_kg: -1"), ["key mass_kg", "> 0", "(kg)", "-1"]),
         (GOOD.replace("mass_kg: 1.25", "mass_kg: heavy"), ["key mass_kg", "(kg)", "heavy"]),
-        ("\n".join(l for l in GOOD.splitlines() if not l.startswith("k_w_n_s_m")),
+        ("\n".join(line for line in GOOD.splitlines() if not line.startswith("k_w_n_s_m")),
          ["key k_w_n_s_m is missing", "(N s/m)"]),
         (GOOD + "\nmotor_count: 4\n", ["unknown key 'motor_count'"]),
         (GOOD.replace("inertia_kg_m2: [8.1e-3, 8.1e-3, 14.2e-3]", "inertia_kg_m2: [1, 2]"),
@@ -72,5 +72,5 @@ def test_cli_bad_vehicle_file_exit_2_no_traceback(tmp_path: Path):
     )
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
-    lines = [l for l in proc.stderr.splitlines() if l.strip()]
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and "mass_kg" in lines[0] and "(kg)" in lines[0]
