@@ -18,6 +18,9 @@ hover parameter        MPC_THR_HOVER                      MOT_THST_HOVER
 setpoint before mode   stream >= 2 Hz for ~1 s first      not required
 type_mask              any; 7 = rates ignored             7 or 0 only
 yaw                    absolute heading in q              absolute heading in q
+setpoint timeout       COM_OF_LOSS_T (1 s), then the      GUID_TIMEOUT (3 s), then level at
+                       failsafe: hold, then COM_OBL_RC_   zero climb rate (stays in GUIDED)
+                       ACT (land by default)
 =====================  =================================  ==================================
 """
 
@@ -91,6 +94,10 @@ class AutopilotProfile:
     stream_before_engage: bool
     type_mask: int
     """SET_ATTITUDE_TARGET type_mask with the body-rate feed-forward."""
+    setpoint_timeout_param: str = ""
+    """The float parameter (s) for which the autopilot flies the last setpoint after the stream
+    stops, before its own failsafe: set by the daemon to the profile's
+    ``autopilot_setpoint_timeout_s`` (``docs/safety.md``)."""
 
     def is_offboard(self, custom_mode: int) -> bool:
         """True if HEARTBEAT.custom_mode shows the companion's mode (OFFBOARD / GUIDED[_NOGPS])."""
@@ -122,6 +129,7 @@ PX4_PROFILE = AutopilotProfile(
     required_param_bits=(),
     stream_before_engage=True,
     type_mask=TYPE_MASK_USE_BODY_RATES,
+    setpoint_timeout_param="COM_OF_LOSS_T",
 )
 
 ARDUPILOT_PROFILE = AutopilotProfile(
@@ -133,6 +141,7 @@ ARDUPILOT_PROFILE = AutopilotProfile(
     required_param_bits=(("GUID_OPTIONS", ARDUPILOT_GUID_OPTIONS_THRUST),),
     stream_before_engage=False,
     type_mask=TYPE_MASK_USE_BODY_RATES,
+    setpoint_timeout_param="GUID_TIMEOUT",
 )
 
 

@@ -7,6 +7,14 @@ link ``udpin:127.0.0.1:14540``, the ship on the same link, the paper's gain file
 Exit status: 0 landed and disarmed; 2 bad option or file (one line on stderr); 3 no usable link
 at start (no HEARTBEAT within ``--link-timeout``, setup refused, a connection that cannot be
 opened); 4 landing not completed (failed in flight, hold, stopped by a signal); 1 internal error.
+
+Network exposure (``docs/safety.md``): every socket the companion opens is bound to the loopback
+interface unless the URL says otherwise. ``udpin:HOST:PORT`` binds HOST (the default
+``udpin:127.0.0.1:14540``; ``udpin:0.0.0.0:PORT`` is the explicit way to listen on every
+interface, and is logged as a warning); ``udpout:HOST:PORT`` is bound before its first datagram
+to 127.0.0.1 when HOST is a loopback address, else to the one local address that routes to HOST
+(pymavlink would let the kernel bind it to every interface); ``tcp:`` connects out and listens on
+nothing; ``tcpin:HOST:PORT`` binds HOST.
 """
 
 from __future__ import annotations
@@ -79,6 +87,48 @@ def _check_url(url: str, option: str) -> str:
     raise ConfigError(f"{option} {url!r}: expected udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or a serial device")
 
 
+def _is_loopback(host: str) -> bool:
+    import ipaddress
+
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def bind_outbound(url: str, conn: Any) -> None:
+    """Bind a ``udpout:`` socket before it sends (no socket of the companion on every interface):
+    to 127.0.0.1 for a loopback destination, else to the local address that routes to it. Warn
+    for a ``udpin:`` on every interface (the user asked for it)."""
+    import socket as _socket
+
+    scheme, _, rest = url.partition(":")
+    host, _, port = rest.rpartition(":")
+    sock = getattr(conn, "port", None)
+    if not isinstance(sock, _socket.socket):
+        return
+    if scheme in ("udpin", "udp", "tcpin"):
+        if host in ("0.0.0.0", "", "::"):
+            logging.getLogger(__name__).warning("%s listens on every network interface (as asked)", url)
+        return
+    if scheme not in ("udpout", "udpbcast") or sock.type != _socket.SOCK_DGRAM:
+        return
+    try:
+        if sock.getsockname()[1] != 0:
+            return  # already bound
+        if _is_loopback(host):
+            src = "127.0.0.1"
+        else:
+            with _socket.socket(_socket.AF_INET, _socket.SOCK_DGRAM) as probe:
+                probe.connect((host, int(port)))  # no packet: the kernel picks the route's address
+                src = probe.getsockname()[0]
+        sock.bind((src, 0))
+    except OSError as exc:
+        logging.getLogger(__name__).warning("%s: cannot bind the local end (%s): the kernel binds it at the first send", url, exc)
+
+
 def _setup_logging(verbose: int, log_dir: Path | None) -> None:
     root = logging.getLogger()
     root.setLevel(logging.DEBUG)
@@ -103,10 +153,10 @@ def _load(args: argparse.Namespace) -> dict[str, Any]:
     from companion.autopilot import AutopilotKind
     from companion.errors import ConfigError
     from companion.gainfile import default_gain_file_path, load_gain_file
-    from companion.link import load_signing_key
     from companion.logs import sha256_of
     from companion.params import DATA_DIR, load_vehicle
     from companion.profile import PAPER_PROFILE_PATH, load_profile
+    from companion.signing import load_signing_key
 
     if not (math.isfinite(args.link_timeout) and args.link_timeout > 0):
         raise ConfigError(f"--link-timeout {args.link_timeout!r}: expected a number > 0 (s)")
@@ -171,12 +221,16 @@ def main(argv: list[str] | None = None) -> int:
         logs.close()
         sys.stderr.write(f"companion: error: {exc}\n")
         return int(ExitCode.LINK)
+    for url, conn in ((args.autopilot, ap_conn), (args.ship, ship_conn)):
+        if conn is not None:
+            bind_outbound(url, conn)
     ap = Transport(ap_conn, "autopilot", tlog=logs.tlog)
     ship = Transport(ship_conn, "ship", tlog=logs.tlog) if ship_conn is not None else None
     if loaded["key"] is not None:
-        for t in (ap, ship):
+        # link ids: 0 the autopilot's link, 1 a separate ship link (streams are per link id)
+        for link_id, t in enumerate((ap, ship)):
             if t is not None:
-                t.enable_signing(loaded["key"])
+                t.enable_signing(loaded["key"], link_id=link_id)
     link = CompanionLink(ap, ship, LinkConfig(
         vehicle_system_id=sysid, ship_system_id=profile.ship_system_id,
         command_timeout_s=profile.command_timeout_s, command_retries=profile.command_retries,

@@ -13,6 +13,16 @@ each a generator that yields to the loop, so nothing ever blocks the ticks. Ever
 deadline. A bad packet is rejected and counted by :mod:`companion.link`; an exception inside a
 tick is logged and counted and the last setpoint is repeated: the loop never dies on input.
 
+Faults (``docs/safety.md``): each loop iteration reads input for at most the profile's
+``rx_budget_ms`` before it ticks, so a flood cannot stall the ticks; every rejected input is
+counted (:meth:`companion.link.CompanionLink.rejections`) and reported every
+``health_period_s`` (NAMED_VALUE_INT ``rx_bad``, a STATUSTEXT and a log line when it grew, and
+``run.json`` rewritten, so that a crash leaves the counters). An autopilot-link outage in flight
+(no message for ``heartbeat_timeout_s``, or a telemetry gap above ``link_gap_s``) enters
+LINK_LOST: no setpoint goes out, the autopilot's own failsafe has the vehicle; when the link is
+back the companion resumes (STREAM, ENGAGE, CLIMB) or leaves the vehicle in the autopilot's
+hold mode, as the profile's ``on_link_loss`` says.
+
 Shutdown (:meth:`Daemon.request_stop`, called from SIGINT / SIGTERM handlers, or the end of the
 landing): if the companion is flying the vehicle it sends the safe setpoint (level at the held
 heading, hover thrust) and asks the autopilot for its hold mode (bounded wait for the ACK), then
@@ -122,6 +132,7 @@ class Daemon:
         self._task_name = ""
         self.setup_done = False
         self.setup_error = ""
+        self.setpoint_timeout: dict[str, Any] = {}
         self.engage_error = ""
         self.disarm_error = ""
         self.ap_profile: AutopilotProfile | None = None
@@ -159,6 +170,19 @@ class Daemon:
         self._climb_done = False
         self.last_e: tuple[float, float] = (math.nan, math.nan)
         self.touchdown: dict[str, float] | None = None
+        # faults: the telemetry gap of the latest tick, the autopilot's HEARTBEAT as of the latest
+        # tick (mode and arming are judged at ticks, after the gap check), LINK_LOST bookkeeping
+        self._gap_s = 0.0
+        self._tick_hb: Any = None
+        self._link_back_tel_s: float | None = None
+        self._lost_wall_s: float | None = None
+        self.link_losses = 0
+        self.resumes = 0
+        self._hold_tx: Any = None
+        # health report
+        self._next_health_wall: float | None = None
+        self._health_last: dict[str, int] = {}
+        self.health_reports = 0
 
     # ------------------------------------------------------------------------------------------
     # configuration
@@ -204,10 +228,11 @@ class Daemon:
         return self.exit_code if self.exit_code is not None else ExitCode.ERROR
 
     def step(self, wait_s: float = 0.05) -> None:
-        """One loop iteration: wait for input (bounded), handle it, service link and task."""
+        """One loop iteration: wait for input (bounded), read it for at most ``rx_budget_ms``,
+        handle it, service link and task, report health when due."""
         self.link.wait_readable(wait_s)
         ticked = False
-        for ev in self.link.poll():
+        for ev in self.link.poll(self.profile.rx_budget_ms * 1e-3):
             if ev.kind == "position":
                 self._tick(ev.sample)
                 ticked = True
@@ -216,10 +241,11 @@ class Daemon:
         now = self.clock()
         self.link.service(now)
         self._step_task()
+        self._health(now)
         # without a tick, only the wall-clock rules (link loss, deadlines) can fire: evaluate them
         # every 50 ms, not on every datagram (the frame's LOCAL_POSITION_NED may be on its way)
         if not ticked and now - self._last_eval_wall >= 0.05:
-            self._evaluate(now)
+            self._evaluate(now, at_tick=False)
         if ticked:
             self._last_eval_wall = now
 
@@ -245,8 +271,12 @@ class Daemon:
             self._task = None
 
     def _elapsed(self, wall0: float, tel0: float) -> float:
-        """Time since (wall0, tel0) on both clocks: the smaller (a deadline passes on both)."""
-        return min(self.clock() - wall0, self.link.telemetry_s - tel0) if self.link.position else self.clock() - wall0
+        """Time since (wall0, tel0): the larger of the wall and the telemetry clock's, so that the
+        task's waits (mode and arming shown in HEARTBEAT, retry back-off, idle before the disarm)
+        run on the vehicle's time when a lockstep simulation runs faster than the wall clock, and
+        on the wall clock when the telemetry stands still."""
+        wall = self.clock() - wall0
+        return max(wall, self.link.telemetry_s - tel0) if self.link.position else wall
 
     def _wait_tx(self, tx) -> Task:  # noqa: ANN001
         while not tx.done:
@@ -292,8 +322,37 @@ class Daemon:
                                         f"{stx.error}")
                     return
             log.info("%s = %d verified", name, want)
+        yield from self._set_setpoint_timeout(ap)
         self.setup_done = True
         self.link.send_statustext("companion: setup done", MAV_SEVERITY_INFO)
+
+    def _set_setpoint_timeout(self, ap: AutopilotProfile) -> Task:
+        """Set and verify the autopilot's setpoint timeout (PX4 COM_OF_LOSS_T, ArduPilot
+        GUID_TIMEOUT) to the profile's value: how long a link outage leaves the vehicle on the
+        last setpoint (ArduPilot's default 3 s of the last thrust can reach a heaving deck). Not
+        fatal: a refusal is logged and recorded (``run.json``: ``setpoint_timeout``)."""
+        name, want = ap.setpoint_timeout_param, float(self.profile.autopilot_setpoint_timeout_s)
+        if not name or want <= 0.0:
+            self.setpoint_timeout = {"param": name, "value": None, "state": "left to the autopilot"}
+            return
+        rtx = self.link.read_param(name)
+        yield from self._wait_tx(rtx)
+        if not rtx.ok or rtx.result is None:
+            self.setpoint_timeout = {"param": name, "value": None, "state": f"not read: {rtx.error}"}
+            log.warning("%s not read (%s): the autopilot keeps its own setpoint timeout", name, rtx.error)
+            return
+        have = rtx.result
+        if math.isclose(have, want, rel_tol=1e-6, abs_tol=1e-6):
+            self.setpoint_timeout = {"param": name, "value": have, "state": "verified"}
+            return
+        stx = self.link.set_param(name, want, rtx.result_type or 9)
+        yield from self._wait_tx(stx)
+        if stx.ok:
+            self.setpoint_timeout = {"param": name, "value": want, "state": "set and verified"}
+            log.info("%s = %g s set and verified (was %s)", name, want, have)
+        else:
+            self.setpoint_timeout = {"param": name, "value": have, "state": f"not set: {stx.error}"}
+            log.warning("%s not set to %g s (%s): the autopilot keeps %g s", name, want, stx.error, have)
 
     def _engage_task(self) -> Task:
         ap = self.ap_profile
@@ -440,9 +499,19 @@ class Daemon:
 
     def _tick(self, pos: PositionSample) -> None:
         t = pos.time_s
-        dt = 0.0 if self._t_prev is None else min(max(t - self._t_prev, 0.0), self.profile.max_tick_dt_s)
+        self._gap_s = 0.0 if self._t_prev is None else max(t - self._t_prev, 0.0)
+        dt = min(self._gap_s, self.profile.max_tick_dt_s)
         self._t_prev = t
         self.ticks += 1
+        self._tick_hb = self.link.heartbeat
+        if self._gap_s > self.profile.link_gap_s:
+            if self.phase is Phase.LINK_LOST:
+                self._link_back_tel_s = t  # another interruption: the settling time starts again
+            elif self.phase.commanding:
+                self._evaluate(self.clock())  # LINK_LOST before anything is sent on stale state
+        if self.phase is Phase.LINK_LOST and self._link_back_tel_s is None and self.link.autopilot_age_s() <= \
+                self.profile.heartbeat_timeout_s:
+            self._link_back_tel_s = t
         if self._deck_mean is None:
             self._update_deck_mean(t)
         att = self.link.attitude
@@ -475,8 +544,8 @@ class Daemon:
         self._record_tick(t, pos, cmd, valid, latency_us)
 
     def _send_tick(self, pos: PositionSample, cmd: Command | None) -> bool:
-        if self.phase.terminal:
-            return False
+        if self.phase.terminal or self.phase is Phase.LINK_LOST:
+            return False  # LINK_LOST: the autopilot's failsafe has the vehicle, nothing keeps offboard alive
         if cmd is not None:
             mask = self.ap_profile.type_mask if self.ap_profile else TYPE_MASK_IGNORE_BODY_RATES
             q = [float(v) for v in cmd.q_ned_to_frd]
@@ -486,6 +555,8 @@ class Daemon:
             return False
         q, r, thrust, mask = self._last_setpoint
         self.link.send_setpoint(pos.time_boot_ms, q, r, thrust, mask)
+        if self.phase is Phase.STREAM and self._stream_t0 is None:
+            self._stream_t0 = pos.time_s
         if cmd is not None:
             self.link.send_named_value_float(pos.time_boot_ms, "ell_V", float(cmd.v_noise))
             self.link.send_named_value_float(pos.time_boot_ms, "ell_e1", float(cmd.e1_m))
@@ -532,9 +603,14 @@ class Daemon:
     # ------------------------------------------------------------------------------------------
     # the state machine
 
-    def _inputs(self, now: float) -> Inputs:
+    def _inputs(self, now: float, at_tick: bool = False) -> Inputs:
         p = self.profile
         hb = self.link.heartbeat
+        if self.phase.commanding and not at_tick and self._tick_hb is not None:
+            # between ticks the mode and the arming are those of the latest tick: after an outage
+            # the autopilot's HEARTBEAT (its failsafe's mode) may come before the telemetry that
+            # shows the gap, and the gap decides (LINK_LOST, not a takeover)
+            hb = self._tick_hb
         t = self.link.telemetry_s
         ap = self.ap_profile
         landed = (self.link.landed_state == MAV_LANDED_STATE_ON_GROUND and self.link.landed_state_rx_s is not None
@@ -542,7 +618,7 @@ class Daemon:
         att_ok = self.link.attitude is not None and self.link.attitude_age_s() <= p.attitude_timeout_s
         return Inputs(
             phase_time_s=t - self._times.phase_start_tel_s,
-            link_ok=self.link.autopilot_age_s(now) <= p.heartbeat_timeout_s,
+            link_ok=self._link_ok(now),
             link_deadline_passed=hb is None and now - (now if self._start_wall is None else self._start_wall)
             > self.cfg.link_timeout_s,
             heartbeat_seen=hb is not None,
@@ -566,12 +642,36 @@ class Daemon:
             landed=landed,
             disarm_error=self.disarm_error,
             attempts=max(self.attempts, 1),
+            telemetry_gap_s=self._gap_s if at_tick else 0.0,
+            link_down=self._link_down(),
+            link_back_s=(t - self._link_back_tel_s) if self._link_back_tel_s is not None else -math.inf,
+            lost_wall_s=(now - self._lost_wall_s) if self._lost_wall_s is not None else 0.0,
         )
 
-    def _evaluate(self, now: float, cmd: Command | None = None) -> None:
+    def _link_ok(self, now: float) -> bool:
+        """A message from the autopilot within ``heartbeat_timeout_s`` (wall); while the companion
+        flies the vehicle (or waits for the link in LINK_LOST) a LOCAL_POSITION_NED too: HEARTBEATs
+        alone fly nothing."""
+        p = self.profile
+        if self.link.autopilot_age_s(now) > p.heartbeat_timeout_s:
+            return False
+        if self.phase.commanding or self.phase is Phase.LINK_LOST:
+            pos = self.link.position
+            return pos is not None and now - pos.rx_wall_s <= p.heartbeat_timeout_s
+        return True
+
+    def _link_down(self) -> bool:
+        """LINK_LOST: no tick since the outage, or no autopilot HEARTBEAT since the link came back."""
+        if self.phase is not Phase.LINK_LOST:
+            return False
+        back = self._link_back_tel_s
+        hb_t = self.link.heartbeat_rx_telemetry_s
+        return back is None or hb_t is None or hb_t < back
+
+    def _evaluate(self, now: float, cmd: Command | None = None, at_tick: bool = True) -> None:
         self._last_eval_wall = now
         for _ in range(3):  # a transition may enable another at once (bounded)
-            nxt, reason = transition(self.phase, self._inputs(now), self.profile)
+            nxt, reason = transition(self.phase, self._inputs(now, at_tick), self.profile)
             if nxt is self.phase:
                 return
             self._enter(nxt, reason, cmd)
@@ -590,7 +690,7 @@ class Daemon:
         self.link.send_statustext(text, MAV_SEVERITY_WARNING if severity_of(phase) == "warning" else MAV_SEVERITY_INFO)
         pos, att = self.link.position, self.link.attitude
         if phase is Phase.STREAM:
-            self._stream_t0 = t
+            self._stream_t0 = None  # set by the first setpoint sent (what the autopilot counts)
             if pos is not None:
                 self._hold_pos = np.array(pos.pos_ned_m, dtype=float)
             if att is not None:
@@ -619,6 +719,22 @@ class Daemon:
         elif phase is Phase.FAILED:
             if old.commanding and old is not Phase.TOUCHDOWN:  # never ask a vehicle on the deck to hold
                 self._request_hold_mode()
+            elif old is Phase.LINK_LOST and self._airborne_with_link():
+                # link back, no resume (on_link_loss: hold, no retries left): the autopilot's hold
+                # mode, rather than its failsafe's blind landing on a heaving deck
+                self._request_hold_mode()
+        elif phase is Phase.LINK_LOST:
+            self.link_losses += 1
+            self._lost_wall_s = self.clock()
+            self._track_t0 = None
+            self._climb = None
+            self._transfer = None
+            # entered at a tick that shows the gap: that tick is the link's return
+            self._link_back_tel_s = t if self._gap_s > self.profile.link_gap_s else None
+            log.warning("autopilot link lost (outage %d): not commanding, on_link_loss = %s",
+                        self.link_losses, self.profile.on_link_loss)
+        if old is Phase.LINK_LOST and phase is Phase.STREAM:
+            self.resumes += 1
 
     def _make_descent(self) -> refs.LandingDescent:
         p = self.profile
@@ -668,12 +784,51 @@ class Daemon:
             return
         self._transfer = (t, max(dur, 1.0), off0)
 
+    def _airborne_with_link(self) -> bool:
+        hb = self.link.heartbeat
+        landed = self.link.landed_state == MAV_LANDED_STATE_ON_GROUND
+        return (hb is not None and hb.armed and not landed
+                and self.link.autopilot_age_s() <= self.profile.heartbeat_timeout_s)
+
     def _request_hold_mode(self) -> None:
         ap = self.ap_profile
         if ap is None:
             return
-        self.link.command(MAV_CMD_DO_SET_MODE, (1, ap.hold_mode_param2, ap.hold_mode_param3),
-                          "DO_SET_MODE hold", attempts=2)
+        self._hold_tx = self.link.command(MAV_CMD_DO_SET_MODE, (1, ap.hold_mode_param2, ap.hold_mode_param3),
+                                          "DO_SET_MODE hold", attempts=2)
+
+    # ------------------------------------------------------------------------------------------
+    # health
+
+    def _health(self, now: float) -> None:
+        """Every ``health_period_s`` (wall): NAMED_VALUE_INT ``rx_bad`` (the total of rejected
+        input), and when it grew a STATUSTEXT ``rx_bad +N: <kind> <count> ...`` and a log line
+        with every kind; ``run.json`` is rewritten with the counters (a crash leaves them)."""
+        if self._next_health_wall is None:
+            self._next_health_wall = now + self.profile.health_period_s
+            return
+        if now < self._next_health_wall:
+            return
+        self._next_health_wall = now + self.profile.health_period_s
+        self.health_reports += 1
+        rej = self.link.rejections()
+        total = sum(rej.values())
+        pos = self.link.position
+        self.link.send_named_value_int(pos.time_boot_ms if pos is not None else 0, "rx_bad", total)
+        new = {k: v - self._health_last.get(k, 0) for k, v in rej.items() if v > self._health_last.get(k, 0)}
+        self._health_last = dict(rej)
+        if new:
+            kinds = sorted(new.items(), key=lambda kv: (-kv[1], kv[0]))
+            self.link.send_statustext(f"rx_bad +{sum(new.values())}: " + " ".join(f"{k} {v}" for k, v in kinds),
+                                      MAV_SEVERITY_WARNING)
+            log.warning("health: rx_bad %d (+%d since the last report): %s", total, sum(new.values()),
+                        ", ".join(f"{k} {v}" for k, v in sorted(rej.items())))
+        if self.logs is not None:
+            self.logs.record_run(health={"wall_s": now - (self._start_wall or now), "phase": self.phase.value,
+                                         "ticks": self.ticks, "tick_errors": self.tick_errors, "rx_bad": total,
+                                         "rejections": rej, "link": self.link.health()})
+            if self.logs.tlog is not None:
+                self.logs.tlog.flush()
 
     # ------------------------------------------------------------------------------------------
     # logs and shutdown
@@ -753,6 +908,8 @@ class Daemon:
                                                                  self.ap_profile.hold_mode_param3),
                                            "DO_SET_MODE hold", attempts=2, timeout_s=0.25)
                     self.link.wait(tx, max_wait_s=0.6)
+            elif self._hold_tx is not None and not self._hold_tx.done:
+                self.link.wait(self._hold_tx, max_wait_s=1.0)  # the hold asked for on FAILED
         except Exception:  # noqa: BLE001 - shutdown must finish
             log.exception("during shutdown")
         if self.exit_code is None:
@@ -778,7 +935,10 @@ class Daemon:
             tick_errors=self.tick_errors, attempts=self.attempts, touchdown=self.touchdown,
             autopilot=self.thrust_map.kind.value, hover_thrust=self.thrust_map.hover_thrust,
             hover_source=self.thrust_map.hover_source, controller=self.controller.counters.as_dict(),
-            link=self.link.health(), attraction_time_s=self._attraction_s)
+            link=self.link.health(), attraction_time_s=self._attraction_s, rx_bad=self.link.rx_bad(),
+            rejections=self.link.rejections(), link_losses=self.link_losses, resumes=self.resumes,
+            setpoint_timeout=self.setpoint_timeout,
+            health_reports=self.health_reports)
 
     def setup_state(self) -> str:
         return "done" if self.setup_done else (self.setup_error or "pending")

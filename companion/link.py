@@ -29,19 +29,18 @@ import logging
 import math
 import select
 import socket
-import stat
 import struct
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Collection, Iterable
 from dataclasses import dataclass
 from enum import Enum
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from companion.autopilot import MAV_AUTOPILOT_INVALID, AutopilotKind
 from companion.errors import ConfigError, LinkError
+from companion.signing import PX4_UNSIGNED_ALLOWED, SigningMonitor, load_signing_key, setup_signing
 
 log = logging.getLogger(__name__)
 
@@ -73,8 +72,21 @@ MAV_LANDED_STATE_ON_GROUND = 1
 MSG_ID = {"LOCAL_POSITION_NED": 32, "ATTITUDE_QUATERNION": 31, "EXTENDED_SYS_STATE": 245,
           "SYS_STATUS": 1, "ODOMETRY": 331}
 
-UNSIGNED_ACCEPTED_IDS = frozenset({MSG_HEARTBEAT, MSG_RADIO_STATUS, MSG_ADSB_VEHICLE, MSG_COLLISION})
-"""Unsigned messages accepted on a signed link: PX4's rule (../shared/docs/flight-stacks.md)."""
+UNSIGNED_ACCEPTED_IDS = PX4_UNSIGNED_ALLOWED
+"""Unsigned messages accepted on a signed link: PX4's rule (../shared/docs/flight-stacks.md),
+:data:`companion.signing.PX4_UNSIGNED_ALLOWED`."""
+
+MAVLINK1_ACCEPTED_IDS = frozenset({MSG_HEARTBEAT})
+"""MAVLink 1 frames accepted (a PX4 link may start in MAVLink 1 until it hears MAVLink 2); every
+other MAVLink 1 frame is counted as ``mavlink1`` and ignored: the contract is MAVLink 2."""
+
+RX_BUDGET_FRAMES = 2000
+"""Most frames one :meth:`Transport.drain` reads (with the time budget of the call)."""
+
+BAD_DATA_REASONS = (("Bad prefix", "bad_prefix"), ("invalid MAVLink CRC", "bad_crc"),
+                    ("Invalid signature", "bad_signature"), ("message length", "bad_length"),
+                    ("incompat_flags", "bad_flags"))
+"""pymavlink's BAD_DATA reasons and the counter key of each (anything else: ``bad_other``)."""
 
 # Plausibility limits of the validators.
 MAX_POSITION_M = 1.0e5
@@ -218,33 +230,8 @@ def parse_heartbeat(msg: Any, now_wall_s: float) -> HeartbeatInfo:
 # Signing
 
 
-def load_signing_key(path: str | Path) -> bytes:
-    """A MAVLink 2 signing key file: 32 raw bytes or 64 hex digits (whitespace ignored).
-
-    Refused (:class:`ConfigError`, one line) if it cannot be read, has the wrong length, or is
-    readable or writable by group or others (mode must be 0600 or stricter).
-    """
-    p = Path(path)
-    try:
-        st = p.stat()
-        raw = p.read_bytes()
-    except FileNotFoundError:
-        raise ConfigError(f"{p}: signing key file not found (expected 32 bytes or 64 hex digits)") from None
-    except OSError as exc:
-        raise ConfigError(f"{p}: cannot read the signing key: {exc.strerror}") from None
-    if st.st_mode & (stat.S_IRWXG | stat.S_IRWXO):
-        raise ConfigError(f"{p}: signing key file mode {stat.S_IMODE(st.st_mode):o} lets others read it "
-                          "(expected 600: chmod 600 the file)")
-    if len(raw) == 32:
-        return raw
-    text = b"".join(raw.split())
-    try:
-        key = bytes.fromhex(text.decode("ascii"))
-    except (UnicodeDecodeError, ValueError):
-        key = b""
-    if len(key) != 32:
-        raise ConfigError(f"{p}: signing key has {len(raw)} bytes (expected 32 raw bytes or 64 hex digits)")
-    return key
+# The key file loader is the shared one, :func:`companion.signing.load_signing_key` (re-exported
+# here): 32 raw bytes or 64 hex digits, mode 0600 or stricter, else a one-line SigningKeyError.
 
 
 def px4_allow_unsigned(mav: Any, msg_id: int) -> bool:
@@ -296,12 +283,16 @@ class Transport:
     ``tlog``: an object with ``write(frame: bytes)`` (:class:`companion.logs.TlogWriter`).
     """
 
-    def __init__(self, conn: Any, name: str = "autopilot", tlog: Any = None, max_drain: int = 1000):
+    def __init__(self, conn: Any, name: str = "autopilot", tlog: Any = None, max_drain: int = RX_BUDGET_FRAMES):
         self.conn = conn
         self.name = name
         self.tlog = tlog
         self.max_drain = int(max_drain)
-        self.counters: dict[str, int] = {"rx": 0, "tx": 0, "bad_data": 0, "tx_errors": 0, "rx_errors": 0}
+        self.counters: dict[str, int] = {"rx": 0, "tx": 0, "bad_data": 0, "truncated": 0, "tx_errors": 0,
+                                         "rx_errors": 0, "budget_exhausted": 0}
+        self.bad_data: dict[str, int] = {}
+        """BAD_DATA by reason (``bad_crc``, ``bad_prefix``, ``bad_signature``, ...)."""
+        self.signing: SigningMonitor | None = None
         self._rxbuf = bytearray(65536)
 
     @property
@@ -353,7 +344,18 @@ class Transport:
         if getattr(conn, "udp_server", False):
             conn.clients.add(addr)
             conn.clients_last_alive[addr] = time.time()
-        return conn.mav.parse_buffer(data) or []
+        mav = conn.mav
+        msgs = mav.parse_buffer(data) or []
+        # A UDP datagram carries whole frames: bytes left in the parser at its end are a truncated
+        # frame (or garbage whose length field runs past the datagram). Drop them here so that
+        # they cannot swallow the frames of the next datagram.
+        if len(mav.buf) - mav.buf_index > 0:
+            self.counters["truncated"] += 1
+            self.counters["bad_data"] += 1
+            mav.buf = bytearray()
+            mav.buf_index = 0
+            mav.expected_length = 8  # pymavlink's initial HEADER_LEN_V1 + 2
+        return msgs
 
     def send_raw(self, frame: bytes) -> bool:
         """Write a frame packed here (:class:`SetpointPacker`), keeping pymavlink's sequence count."""
@@ -376,24 +378,32 @@ class Transport:
                 pass
         return True
 
-    def drain(self) -> list[Any]:
-        """Every message available now (at most ``max_drain``), BAD_DATA dropped and counted."""
+    def drain(self, deadline_s: float | None = None) -> list[Any]:
+        """The messages available now, BAD_DATA dropped and counted by reason.
+
+        Reads at most ``max_drain`` frames, and stops at ``deadline_s`` (``time.monotonic``) if
+        given: the budget that keeps a flood from stalling the control loop (what is left stays
+        in the socket for the next call; counted as ``budget_exhausted``).
+        """
         out: list[Any] = []
         sock = self._udp_socket()
         pending: list[Any] = []
-        for _ in range(self.max_drain):
+        n = 0
+        while True:
+            # between datagrams only (a datagram's frames are parsed together)
+            if not pending and (n >= self.max_drain or (deadline_s is not None and n
+                                                        and time.monotonic() >= deadline_s)):
+                self.counters["budget_exhausted"] += 1
+                break
             try:
                 if sock is not None:
                     if not pending:
                         got = self._recv_udp(sock)
                         if got is None:
-                            # bytes a previous datagram left in the parser's buffer
-                            m = self.conn.mav.parse_char(b"")
-                            if m is None:
-                                break
-                            got = [m]
+                            break
                         pending = got
                         if not pending:
+                            n += 1
                             continue
                     msg = pending.pop(0)
                 else:
@@ -405,13 +415,14 @@ class Transport:
                 break
             if msg is None:
                 break
+            n += 1
             try:
                 mtype = msg.get_type()
             except Exception:  # noqa: BLE001
-                self.counters["bad_data"] += 1
+                self._bad("bad_other")
                 continue
             if mtype == "BAD_DATA":
-                self.counters["bad_data"] += 1
+                self._bad(self._bad_reason(msg))
                 continue
             self.counters["rx"] += 1
             if self.tlog is not None:
@@ -422,22 +433,45 @@ class Transport:
             out.append(msg)
         return out
 
-    def enable_signing(self, secret_key: bytes, allow_unsigned: Callable[[Any, int], bool] | None = px4_allow_unsigned,
-                       link_id: int | None = None) -> None:
-        """MAVLink 2 signing on this connection (pymavlink ``setup_signing``): sign everything sent,
-        accept unsigned messages only where ``allow_unsigned(mav, msg_id)`` says so."""
+    def _bad(self, reason: str) -> None:
+        self.counters["bad_data"] += 1
+        n = self.bad_data.get(reason, 0) + 1
+        self.bad_data[reason] = n
+        if n == 1:
+            log.warning("%s: rejected a frame: %s (counted from now on)", self.name, reason)
+
+    @staticmethod
+    def _bad_reason(msg: Any) -> str:
+        text = str(getattr(msg, "reason", ""))
+        for needle, key in BAD_DATA_REASONS:
+            if needle in text:
+                return key
+        return "bad_other"
+
+    def enable_signing(self, secret_key: bytes,
+                       allow_unsigned: Collection[int] | Callable[[Any, int], bool] | None = PX4_UNSIGNED_ALLOWED,
+                       link_id: int = 0) -> SigningMonitor:
+        """MAVLink 2 signing on this connection (:func:`companion.signing.setup_signing`): sign
+        everything sent; accept signed frames with the right key and a fresh timestamp, unsigned
+        ones only for the ids of ``allow_unsigned`` (PX4's rule); count every outcome."""
         if len(secret_key) != 32:
             raise ConfigError(f"signing key has {len(secret_key)} bytes (expected 32)")
-        setup = getattr(self.conn, "setup_signing", None)
-        if setup is None:
+        mav = getattr(self.conn, "mav", None)
+        if getattr(mav, "signing", None) is None:
             raise LinkError(f"{self.name}: this connection does not support MAVLink 2 signing")
-        setup(secret_key, sign_outgoing=True, allow_unsigned_callback=allow_unsigned, link_id=link_id)
+        self.signing = setup_signing(mav, secret_key, link_id, allow_unsigned=allow_unsigned)
+        return self.signing
 
     def signing_counters(self) -> dict[str, int]:
+        """The signing monitor's counts and pymavlink's own (``{}`` when signing is off)."""
         sig = getattr(getattr(self.conn, "mav", None), "signing", None)
-        if sig is None:
+        if sig is None or getattr(sig, "secret_key", None) is None:
             return {}
-        return {k: int(getattr(sig, k, 0)) for k in ("goodsig_count", "badsig_count", "unsigned_count", "reject_count")}
+        out = {k: int(getattr(sig, k, 0)) for k in ("goodsig_count", "badsig_count", "unsigned_count", "reject_count")}
+        if self.signing is not None:
+            out.update(self.signing.counts)
+            out["rejected"] = self.signing.rejected
+        return out
 
     def close(self) -> None:
         close = getattr(self.conn, "close", None)
@@ -573,10 +607,13 @@ class CompanionLink:
         self.landed_state: int | None = None
         self.landed_state_rx_s: float | None = None
         self.last_autopilot_rx_s: float | None = None
+        self.heartbeat_rx_telemetry_s: float | None = None
+        """The telemetry clock (latest LOCAL_POSITION_NED) when the latest autopilot HEARTBEAT came."""
         self.kind: AutopilotKind | None = self.cfg.forced_kind
         self.status_texts: list[tuple[int, str]] = []
         self.rejected: dict[str, int] = {}
-        self.counters: dict[str, int] = {"foreign": 0, "unknown_id": 0, "ticks_skipped": 0, "acks_unmatched": 0}
+        self.counters: dict[str, int] = {"foreign": 0, "unknown_id": 0, "mavlink1": 0, "ticks_skipped": 0,
+                                         "acks_unmatched": 0}
         self._commands: dict[int, CommandTransaction] = {}
         self._queued: dict[int, list[CommandTransaction]] = {}
         self._params: dict[str, ParamTransaction] = {}
@@ -631,16 +668,19 @@ class CompanionLink:
         if n == 1:
             log.warning("rejected %s: %s (counted from now on)", mtype, why)
 
-    def poll(self) -> list[LinkEvent]:
+    def poll(self, budget_s: float | None = None) -> list[LinkEvent]:
         """Drain every transport without blocking, validate, update the samples.
 
+        ``budget_s`` bounds the time spent reading (wall): under a flood the loop reads that much,
+        ticks on what it has, and reads on at its next iteration, so the ticks keep their rate.
         Returns the events in arrival order; of several LOCAL_POSITION_NED in one drain only the
         last becomes a ``position`` event (the others are stale: counted as ``ticks_skipped``).
         """
-        now = self.clock()
+        deadline = None if budget_s is None else time.monotonic() + float(budget_s)
         msgs: list[Any] = []
         for t in self.transports:
-            msgs.extend(t.drain())
+            msgs.extend(t.drain(deadline))
+        now = self.clock()
         events: list[LinkEvent] = []
         last_pos_index = -1
         for msg in msgs:
@@ -665,6 +705,13 @@ class CompanionLink:
         if mtype.startswith("UNKNOWN"):
             # an id outside the dialect (pymavlink cannot check its CRC): counted, ignored
             self.counters["unknown_id"] += 1
+            return None
+        buf = getattr(msg, "_msgbuf", None)
+        if buf and buf[0] == 0xFE and msg.get_msgId() not in MAVLINK1_ACCEPTED_IDS:
+            self.counters["mavlink1"] += 1
+            if self.counters["mavlink1"] == 1:
+                log.warning("rejected a MAVLink 1 %s from system %s (counted from now on): the "
+                            "contract is MAVLink 2, set the autopilot's link to MAVLink 2", mtype, src_sys)
             return None
         cfg = self.cfg
         try:
@@ -703,6 +750,7 @@ class CompanionLink:
                 raise Rejected("not_an_autopilot")
             first = self.heartbeat is None
             self.heartbeat = hb
+            self.heartbeat_rx_telemetry_s = self._telemetry_s
             detected = hb.kind
             if self.cfg.forced_kind is None:
                 if detected is not None and self.kind is None:
@@ -801,6 +849,10 @@ class CompanionLink:
     def send_named_value_float(self, time_boot_ms: int, name: str, value: float) -> None:
         self._send(self.factory.named_value_float_encode(int(time_boot_ms) & 0xFFFFFFFF, name.encode("ascii")[:10],
                                                          float(value)))
+
+    def send_named_value_int(self, time_boot_ms: int, name: str, value: int) -> None:
+        self._send(self.factory.named_value_int_encode(int(time_boot_ms) & 0xFFFFFFFF, name.encode("ascii")[:10],
+                                                       max(-2**31, min(2**31 - 1, int(value)))))
 
     def send_statustext(self, text: str, severity: int = MAV_SEVERITY_INFO) -> None:
         """STATUSTEXT (50 characters; a longer text is cut)."""
@@ -998,15 +1050,38 @@ class CompanionLink:
 
     # -- health --------------------------------------------------------------------------------
 
+    def rejections(self) -> dict[str, int]:
+        """Every rejected input by kind (non-zero only): frames that did not parse (by reason,
+        signature failures included), ids outside the dialect, MAVLink 1 frames, messages from
+        other systems, and validator rejections (``<MESSAGE>:<reason>``)."""
+        out: dict[str, int] = {}
+        for t in self.transports:
+            for k, v in t.bad_data.items():
+                out[k] = out.get(k, 0) + v
+            if t.counters.get("truncated"):
+                out["truncated"] = out.get("truncated", 0) + t.counters["truncated"]
+        for k in ("unknown_id", "mavlink1", "foreign"):
+            if self.counters[k]:
+                out[k] = self.counters[k]
+        out.update({k: v for k, v in self.rejected.items() if v})
+        return out
+
+    def rx_bad(self) -> int:
+        """Total rejected input (the health message's ``rx_bad``)."""
+        return sum(self.rejections().values())
+
     def health(self) -> dict[str, Any]:
         """All counters, for the log and the periodic health message."""
         out: dict[str, Any] = dict(self.counters)
         for t in self.transports:
             for k, v in t.counters.items():
                 out[f"{t.name}.{k}"] = v
+            for k, v in t.bad_data.items():
+                out[f"{t.name}.bad_data.{k}"] = v
             for k, v in t.signing_counters().items():
                 out[f"{t.name}.signing.{k}"] = v
         out["rejected"] = dict(self.rejected)
+        out["rx_bad"] = self.rx_bad()
         return out
 
 

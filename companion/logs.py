@@ -6,7 +6,12 @@
 * ``<dir>/ticks.csv``: one row per control tick (:data:`TICK_FIELDS`), flushed row by row so
   that a crash leaves a readable file whose last row is the last tick computed.
 * ``<dir>/run.json``: the run's identity (files with their SHA-256, autopilot, hover thrust,
-  versions), then its outcome and counters; rewritten atomically.
+  versions), the health counters every ``health_period_s``, then its outcome and counters;
+  rewritten atomically (write a temporary file, then rename), so it is always whole JSON.
+
+A crash leaves readable files: ``ticks.csv`` is flushed row by row, ``companion.tlog`` written
+in whole frames (:class:`TlogWriter`), ``run.json`` replaced atomically, ``companion.log``
+flushed per record by :mod:`logging`.
 
 No I/O in constructors: :meth:`TlogWriter.open` / :meth:`TickRecorder.open` open the files.
 """
@@ -53,39 +58,66 @@ def sha256_of(path: str | Path) -> str:
 
 
 class TlogWriter:
-    """Writes MAVLink frames with 8-byte big-endian microsecond timestamps (pymavlink's .tlog)."""
+    """Writes MAVLink frames with 8-byte big-endian microsecond timestamps (pymavlink's .tlog).
 
-    def __init__(self, path: str | Path, clock=time.time, flush_every: int = 50):  # noqa: ANN001
+    Frames are gathered in memory and written whole, with one ``write`` per flush on an
+    unbuffered file: the file always ends at a frame boundary, so a crash (SIGKILL included)
+    leaves a readable log that lacks at most the last ``flush_period_s`` (or ``flush_every``
+    frames) of traffic.
+    """
+
+    def __init__(self, path: str | Path, clock=time.time, flush_every: int = 200,  # noqa: ANN001
+                 flush_period_s: float = 0.25):
         self.path = Path(path)
         self.clock = clock
         self.flush_every = int(flush_every)
+        self.flush_period_s = float(flush_period_s)
         self._f = None
+        self._pending = bytearray()
         self._n = 0
+        self._last_flush = 0.0
         self.frames = 0
 
     def open(self) -> TlogWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._f = open(self.path, "ab")  # noqa: SIM115 - closed in close()
+        self._f = open(self.path, "ab", buffering=0)  # noqa: SIM115 - closed in close()
+        self._last_flush = self.clock()
         return self
 
     def write(self, frame: bytes) -> None:
         if self._f is None or not frame:
             return
-        usec = int(self.clock() * 1e6) & ~3
-        self._f.write(struct.pack(">Q", usec) + bytes(frame))
+        now = self.clock()
+        usec = int(now * 1e6) & ~3
+        self._pending += struct.pack(">Q", usec)
+        self._pending += frame
         self.frames += 1
         self._n += 1
-        if self._n >= self.flush_every:
+        if self._n >= self.flush_every or now - self._last_flush >= self.flush_period_s:
             self.flush()
 
     def flush(self) -> None:
-        if self._f is not None:
-            self._f.flush()
-            self._n = 0
+        if self._f is None:
+            return
+        self._last_flush = self.clock()
+        if not self._pending:
+            return
+        data = memoryview(bytes(self._pending))
+        self._pending.clear()
+        self._n = 0
+        while data:
+            n = self._f.write(data)
+            if not n:
+                break
+            data = data[n:]
 
     def close(self) -> None:
         if self._f is not None:
-            self._f.flush()
+            try:
+                self.flush()
+                os.fsync(self._f.fileno())
+            except OSError:
+                pass
             self._f.close()
             self._f = None
 

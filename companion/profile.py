@@ -94,6 +94,16 @@ class LandingProfile:
     vehicle_system_id: int = param("-", ge=1, le=255, doc="the vehicle's MAVLink system id (also the companion's)")
     ship_system_id: int = param("-", ge=1, le=255, doc="the ship deck reference's system id")
 
+    # --- faults and health (docs/safety.md; defaults so that older profile files still load) ---
+    autopilot_setpoint_timeout_s: float = param("s", default=1.0, ge=0.0, le=5.0, doc="set at setup: how long the autopilot flies the last setpoint once the stream stops (PX4 COM_OF_LOSS_T, ArduPilot GUID_TIMEOUT; 0: leave the autopilot's value)")
+    on_link_loss: str = param("-", default="resume", choices=("resume", "hold"),
+                              doc="after an autopilot-link outage: resume (re-engage, climb, track, land) or hold (leave the vehicle in the autopilot's hold mode)")
+    link_gap_s: float = param("s", default=0.5, gt=0.0, doc="telemetry-clock gap between two LOCAL_POSITION_NED that counts as an autopilot-link outage")
+    link_settle_s: float = param("s", default=1.5, ge=0.0, doc="once the link is back, time without commanding before resuming (above the autopilot's offboard-loss timeout, PX4 COM_OF_LOSS_T = 1 s)")
+    link_recovery_timeout_s: float = param("s", default=60.0, gt=0.0, doc="wall time in LINK_LOST without a usable link before giving up (FAILED)")
+    health_period_s: float = param("s", default=5.0, gt=0.0, doc="period of the NAMED_VALUE_INT rx_bad health message and of the run.json counters (wall)")
+    rx_budget_ms: float = param("ms", default=5.0, gt=0.0, le=1000.0, doc="longest time one loop iteration spends reading input before it ticks (a flood cannot stall the loop)")
+
     def validate(self) -> str | None:
         if self.final_height_m >= self.hover_height_m:
             return (f"key final_height_m: expected a number below hover_height_m = {self.hover_height_m:g} (m), "

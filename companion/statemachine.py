@@ -5,7 +5,9 @@ Phases (issue 6)::
     WAIT_LINK -> STREAM -> ENGAGE -> CLIMB -> TRACK -> DESCEND -> TOUCHDOWN -> DONE
                                        ^                  |
                                        +---- WAVE_OFF <---+  (retry up to max_retries, then HOLD)
-    any -> FAILED (link lost, engage refused, disarmed or mode taken away in flight, setup failed)
+    flying -> LINK_LOST (autopilot link lost) -> STREAM -> ENGAGE -> CLIMB ...  (on_link_loss: resume)
+                                              -> FAILED                       (on_link_loss: hold)
+    any -> FAILED (engage refused, disarmed or mode taken away in flight, setup failed)
 
 :func:`transition` maps the current phase and one :class:`Inputs` snapshot (times, link and
 deck freshness, V, contact, validity flags) to ``(next phase, reason)``; the reason is a short
@@ -19,8 +21,22 @@ of eq. 28 has passed, the error stays outside the certified ellipsoid ``P_noise`
 the margin (``V > 1 + wave_off_v_margin``) for ``wave_off_persist_s``; no contact
 ``descent_timeout_s`` after the end of the sigmoid. A wave-off climbs to the safe height on the
 vehicle's own state; it then retries (CLIMB) while attempts remain and the deck is fresh, or
-holds (HOLD) otherwise. Losing the autopilot link, the offboard mode or the arming in flight
-ends the companion's command (FAILED): the autopilot's own failsafe is then in charge.
+holds (HOLD) otherwise. Losing the offboard mode or the arming in flight ends the companion's
+command (FAILED): someone else (pilot, ground station, the autopilot's failsafe) has the vehicle.
+
+Autopilot-link outage (``docs/safety.md``): no message, or no LOCAL_POSITION_NED, from the
+autopilot for ``heartbeat_timeout_s`` (wall clock), or a gap of more than ``link_gap_s`` in the
+telemetry clock between two LOCAL_POSITION_NED (a lockstep simulation runs through an outage
+faster than the wall clock), in any phase where the companion flies the vehicle but TOUCHDOWN
+(on the deck a lost link is FAILED, as before): LINK_LOST. The companion stops
+commanding (no setpoint goes out, so the autopilot's own offboard-loss failsafe takes the vehicle)
+and waits for the link to come back: ticks again and a HEARTBEAT since, then ``link_settle_s`` of
+telemetry time without commanding, so that whatever the autopilot's failsafe decided is what the
+companion finds. Then, if the vehicle is still armed and in the air: ``on_link_loss: resume`` goes
+through STREAM and ENGAGE (offboard again, the setpoint stream first) into CLIMB, a new landing
+attempt counted against ``max_retries`` (never straight into the descent); ``hold`` (or no retries
+left) ends in FAILED with the autopilot asked for its hold mode. No usable link within
+``link_recovery_timeout_s`` (wall): FAILED, the autopilot's failsafe stays in charge.
 """
 
 from __future__ import annotations
@@ -44,6 +60,9 @@ class Phase(Enum):
     WAVE_OFF = "WAVE_OFF"
     HOLD = "HOLD"
     FAILED = "FAILED"
+    LINK_LOST = "LINK_LOST"
+    """Not commanding: the autopilot link was lost in flight (appended last: the integer codes of
+    the other phases, ``tools.landing_metrics.PHASE_CODE``, do not change)."""
 
     @property
     def commanding(self) -> bool:
@@ -57,7 +76,9 @@ class Phase(Enum):
 
 COMMANDING = frozenset({Phase.CLIMB, Phase.TRACK, Phase.DESCEND, Phase.TOUCHDOWN, Phase.WAVE_OFF, Phase.HOLD})
 FLIGHT_PHASES = frozenset({Phase.CLIMB, Phase.TRACK, Phase.DESCEND})
-WARNING_PHASES = frozenset({Phase.WAVE_OFF, Phase.HOLD, Phase.FAILED})
+WARNING_PHASES = frozenset({Phase.WAVE_OFF, Phase.HOLD, Phase.FAILED, Phase.LINK_LOST})
+LINK_LOSS_ACTIONS = ("resume", "hold")
+"""``on_link_loss`` of the landing profile."""
 
 
 @dataclass(frozen=True)
@@ -67,7 +88,8 @@ class Inputs:
     phase_time_s: float = 0.0
     """Time in the current phase (telemetry clock)."""
     link_ok: bool = True
-    """A message from the autopilot within ``heartbeat_timeout_s`` (wall clock)."""
+    """A message from the autopilot within ``heartbeat_timeout_s`` (wall clock); in the flying
+    phases and LINK_LOST a LOCAL_POSITION_NED too."""
     link_deadline_passed: bool = False
     """No autopilot HEARTBEAT within the start-up deadline (``--link-timeout``)."""
     heartbeat_seen: bool = True
@@ -110,6 +132,14 @@ class Inputs:
     """Non-empty: the disarm after touchdown failed for good."""
     attempts: int = 1
     """Landing attempts started (tracking phases entered), the first included."""
+    telemetry_gap_s: float = 0.0
+    """Telemetry-clock gap between this tick's LOCAL_POSITION_NED and the previous one."""
+    link_down: bool = False
+    """LINK_LOST: the link has not come back yet (no tick since the outage, or no HEARTBEAT since)."""
+    link_back_s: float = math.inf
+    """LINK_LOST: telemetry time since the link came back."""
+    lost_wall_s: float = 0.0
+    """LINK_LOST: wall time since the outage was declared."""
 
 
 def transition(phase: Phase, inp: Inputs, profile) -> tuple[Phase, str]:  # noqa: ANN001 - LandingProfile
@@ -154,9 +184,19 @@ def transition(phase: Phase, inp: Inputs, profile) -> tuple[Phase, str]:  # noqa
             return Phase.CLIMB, "offboard control active, armed"
         return stay
 
+    if phase is Phase.LINK_LOST:
+        return _link_lost(inp, p)
+
     # --- phases in which the companion flies the vehicle
-    if not inp.link_ok:
-        return Phase.FAILED, "autopilot link lost: its own failsafe is in charge"
+    if phase is Phase.TOUCHDOWN:
+        # on the deck at idle: nothing to resume, the autopilot's failsafe (or its land detector)
+        # finishes; a gap in the telemetry alone is no reason to give up the disarm
+        if not inp.link_ok:
+            return Phase.FAILED, "autopilot link lost: its own failsafe is in charge"
+    elif not inp.link_ok:
+        return Phase.LINK_LOST, "autopilot link lost: failsafe in charge"
+    elif inp.telemetry_gap_s > p.link_gap_s:
+        return Phase.LINK_LOST, f"link lost for {inp.telemetry_gap_s:.1f} s: failsafe in charge"
     if phase is Phase.TOUCHDOWN:
         if not inp.armed:
             return Phase.DONE, "disarmed on the deck"
@@ -208,8 +248,30 @@ def transition(phase: Phase, inp: Inputs, profile) -> tuple[Phase, str]:  # noqa
     return stay  # HOLD: stays until stopped or the link is lost
 
 
+def _link_lost(inp: Inputs, p) -> tuple[Phase, str]:  # noqa: ANN001 - LandingProfile
+    """LINK_LOST: wait for the link and the settling time, then resume or give the vehicle up."""
+    stay = (Phase.LINK_LOST, "")
+    if inp.link_down or not inp.link_ok or not inp.telemetry_fresh:
+        if inp.lost_wall_s > p.link_recovery_timeout_s:
+            return Phase.FAILED, f"autopilot link not back within {p.link_recovery_timeout_s:g} s"
+        return stay
+    if inp.link_back_s < p.link_settle_s:
+        return stay
+    if not inp.armed or inp.landed:
+        return Phase.FAILED, "link back, vehicle disarmed or landed: nothing to resume"
+    if p.on_link_loss != "resume":
+        return Phase.FAILED, "link back: autopilot hold (on_link_loss: hold)"
+    if inp.attempts > p.max_retries:
+        return Phase.FAILED, f"link back, no retries left after {inp.attempts} attempts"
+    if inp.deck_age_s > p.deck_timeout_s:
+        if inp.lost_wall_s > p.link_recovery_timeout_s:
+            return Phase.FAILED, f"deck data not back within {p.link_recovery_timeout_s:g} s"
+        return stay
+    return Phase.STREAM, f"link back: resuming, attempt {inp.attempts + 1}"
+
+
 def severity_of(phase: Phase) -> str:
-    """``warning`` for WAVE_OFF, HOLD and FAILED, ``info`` otherwise."""
+    """``warning`` for WAVE_OFF, HOLD, FAILED and LINK_LOST, ``info`` otherwise."""
     return "warning" if phase in WARNING_PHASES else "info"
 
 

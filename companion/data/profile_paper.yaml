@@ -68,3 +68,12 @@ command_timeout_s: 0.5
 command_retries: 3
 vehicle_system_id: 1
 ship_system_id: 2
+
+# --- faults and health (docs/safety.md) ---
+autopilot_setpoint_timeout_s: 1.0  # set at setup: PX4 COM_OF_LOSS_T (default 1 s), ArduPilot GUID_TIMEOUT (default 3 s)
+on_link_loss: resume            # after an autopilot-link outage: resume (re-engage, climb, track, land) or hold
+link_gap_s: 0.5                 # a telemetry gap this long is an outage (10 % loss never makes one: 25 frames in a row)
+link_settle_s: 1.5              # link back: wait this long without commanding (> PX4 COM_OF_LOSS_T = 1 s) before resuming
+link_recovery_timeout_s: 60.0   # LINK_LOST this long (wall) without a usable link: FAILED
+health_period_s: 5.0            # NAMED_VALUE_INT rx_bad and run.json counters
+rx_budget_ms: 5.0               # input read per loop iteration at most (a flood cannot stall the ticks)

@@ -108,7 +108,7 @@ class FakeWorld:
         self.touchdown_speed: float | None = None
         self.touchdown_lateral: float | None = None
         self.params = {"MPC_THR_HOVER": (c.hover, 9), "MOT_THST_HOVER": (c.hover, 9), "GUID_OPTIONS": (0.0, 2),
-                       "COM_OF_LOSS_T": (1.0, 9)}
+                       "COM_OF_LOSS_T": (1.0, 9), "GUID_TIMEOUT": (3.0, 9)}
         self.sp: tuple | None = None
         self.sp_times: list[int] = []
         self.stream_start: float | None = None

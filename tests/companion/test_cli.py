@@ -114,3 +114,37 @@ def test_dead_link_at_start_as_a_process(tmp_path):
 def test_help():
     proc = subprocess.run([sys.executable, "-m", "companion", "--help"], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0 and "--autopilot" in proc.stdout and "Exit status" in proc.stdout
+
+
+def test_every_socket_binds_to_loopback_unless_told_otherwise(caplog):
+    """Issue 8, item 6: the default udpin binds 127.0.0.1; a udpout socket is bound to 127.0.0.1
+    before its first datagram (pymavlink alone would leave it to the kernel: every interface);
+    listening on every interface takes an explicit 0.0.0.0 and is logged."""
+    from companion.cli import DEFAULT_AUTOPILOT_URL, bind_outbound, build_parser
+    from companion.mav import connect
+
+    assert build_parser().parse_args([]).autopilot == DEFAULT_AUTOPILOT_URL == "udpin:127.0.0.1:14540"
+    port = free_port()
+    conn = connect(f"udpin:127.0.0.1:{port}", 1, 191)
+    try:
+        assert conn.port.getsockname() == ("127.0.0.1", port)
+    finally:
+        conn.close()
+    out = connect(f"udpout:127.0.0.1:{free_port()}", 1, 191)
+    try:
+        assert out.port.getsockname()[1] == 0  # unbound until it sends
+        bind_outbound(f"udpout:127.0.0.1:{port}", out)
+        addr = out.port.getsockname()
+        assert addr[0] == "127.0.0.1" and addr[1] != 0
+        out.mav.heartbeat_send(18, 8, 0, 0, 4)
+        assert out.port.getsockname() == addr  # sending keeps it on loopback
+    finally:
+        out.close()
+    url = f"udpin:0.0.0.0:{free_port()}"
+    anyif = connect(url, 1, 191)
+    try:
+        with caplog.at_level("WARNING"):
+            bind_outbound(url, anyif)
+        assert "every network interface" in caplog.text
+    finally:
+        anyif.close()

@@ -162,3 +162,80 @@ def test_stop_while_flying_sends_the_safe_setpoint_and_asks_for_hold(tmp_path):
     cols = read_ticks(tmp_path / "ticks.csv")
     assert len(cols["t_s"]) == d.ticks  # the last record is the last tick computed
     assert cols["t_s"][-1] == pytest.approx(d.link.telemetry_s)
+
+
+def outage(d, world, seconds: float, failsafe_after_s: float = 1.0) -> None:
+    """Nothing crosses the link for ``seconds``; the fake autopilot fails safe into its hold mode
+    ``failsafe_after_s`` after the last setpoint (PX4's COM_OF_LOSS_T)."""
+    dt = 1.0 / world.cfg.rate_hz
+    end = world.t + seconds
+    while world.t < end:
+        world.ap_conn.inbox.clear()
+        world.companion_conn.inbox.clear()
+        d.step(wait_s=0.0)
+        world.ap_conn.inbox.clear()  # what the companion sent is lost
+        if world.t - world.last_sp_t > failsafe_after_s:
+            world.mode = "hold"
+        world.step(dt)
+
+
+@pytest.mark.parametrize("seconds", [2.0, 4.0])  # found on the telemetry gap / on the wall clock
+def test_autopilot_link_outage_stops_commanding_then_resumes_from_a_climb(seconds, tmp_path):
+    d, w = build(log_dir=tmp_path)
+    run_lockstep(d, w, 60.0, stop_when=lambda d, w: d.phase is Phase.DESCEND and d.link.telemetry_s > 12.0)
+    n_sp = len(w.sp_times)
+    outage(d, w, seconds)
+    assert len(w.sp_times) == n_sp and w.mode == "hold"
+    run_lockstep(d, w, 0.1)
+    assert d.phase is Phase.LINK_LOST and "link lost" in d.phase_reason
+    n_sp = len(w.sp_times)
+    run_lockstep(d, w, d.profile.link_settle_s - 0.3)
+    assert d.phase is Phase.LINK_LOST and len(w.sp_times) == n_sp  # settling: still not commanding
+    run_lockstep(d, w, 60.0)
+    d.shutdown()
+    assert phases(d)[-8:] == ["LINK_LOST", "STREAM", "ENGAGE", "CLIMB", "TRACK", "DESCEND", "TOUCHDOWN", "DONE"]
+    assert d.exit_code is ExitCode.LANDED and d.attempts == 2 and d.link_losses == 1 and d.resumes == 1
+    cols = read_ticks(tmp_path / "ticks.csv")
+    assert "LINK_LOST" in cols["phase"]
+
+
+def test_autopilot_link_outage_with_hold_leaves_the_vehicle_in_the_autopilot_hold():
+    d, w = build(on_link_loss="hold")
+    run_lockstep(d, w, 60.0, stop_when=lambda d, w: d.phase is Phase.TRACK and d.link.telemetry_s > 6.0)
+    outage(d, w, 2.0)
+    w.mode = "offboard"  # an autopilot that did not fail safe (yet): the companion asks for its hold
+    run_lockstep(d, w, 5.0)
+    d.shutdown()
+    assert phases(d)[-2:] == ["LINK_LOST", "FAILED"] and "on_link_loss: hold" in d.phase_reason
+    assert w.mode == "hold" and w.commands[-1][:2] == (176, 1.0) and d.exit_code is ExitCode.ABORTED
+
+
+def test_a_mode_change_without_an_outage_is_a_takeover_not_resumed():
+    d, w = build()
+    run_lockstep(d, w, 60.0, stop_when=lambda d, w: d.phase is Phase.TRACK and d.link.telemetry_s > 6.0)
+    w.mode = "hold"  # a pilot or a ground station took the vehicle
+    run_lockstep(d, w, 3.0)
+    assert d.phase is Phase.FAILED and "left offboard" in d.phase_reason and d.link_losses == 0
+
+
+@pytest.mark.parametrize("kind,param,before", [("px4", "COM_OF_LOSS_T", 1.0), ("ardupilot", "GUID_TIMEOUT", 3.0)])
+def test_setup_sets_the_autopilot_setpoint_timeout(kind, param, before):
+    d, w = build(kind)
+    assert w.params[param][0] == before
+    run_lockstep(d, w, 10.0, stop_when=lambda d, w: d.phase is Phase.CLIMB)
+    assert w.params[param][0] == pytest.approx(d.profile.autopilot_setpoint_timeout_s)
+    assert d.setpoint_timeout["state"] == ("verified" if before == 1.0 else "set and verified")
+
+
+def test_telemetry_that_stops_while_heartbeats_go_on_is_a_link_loss():
+    d, w = build()
+    run_lockstep(d, w, 60.0, stop_when=lambda d, w: d.phase is Phase.TRACK and d.link.telemetry_s > 6.0)
+    dt = 1.0 / w.cfg.rate_hz
+    for _ in range(int(4.0 / dt)):  # HEARTBEAT only, no telemetry, for 4 s
+        if w.t >= w._next_hb:
+            w.ap_conn.mav.heartbeat_send(2, 12, 129, w.custom_mode(), 4)
+            w._next_hb = w.t + 1.0
+        d.step(wait_s=0.0)
+        w.receive()
+        w.step(dt)
+    assert d.phase is Phase.LINK_LOST and "link lost" in d.phase_reason

@@ -281,7 +281,7 @@ def test_signing_key_files(tmp_path):
     short = tmp_path / "short.key"
     short.write_bytes(b"abc")
     short.chmod(0o600)
-    with pytest.raises(ConfigError, match="expected 32"):
+    with pytest.raises(ConfigError, match="32 raw bytes"):
         load_signing_key(short)
     hexf.chmod(0o644)
     with pytest.raises(ConfigError, match="chmod 600"):

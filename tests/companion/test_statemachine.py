@@ -90,8 +90,8 @@ def test_wave_off_when_no_contact_after_the_descent():
 
 @pytest.mark.parametrize("phase", [Phase.CLIMB, Phase.TRACK, Phase.DESCEND, Phase.WAVE_OFF, Phase.HOLD])
 def test_in_flight_link_loss_disarm_and_mode_loss_fail(phase):
-    nxt, why = step(phase, link_ok=False)
-    assert nxt is Phase.FAILED and "link lost" in why
+    nxt, why = step(phase, link_ok=False)  # issue 8: an outage is LINK_LOST (resume or hold), not FAILED
+    assert nxt is Phase.LINK_LOST and "link lost" in why
     if phase is not Phase.HOLD:
         assert step(phase, armed=False)[0] is Phase.FAILED
         nxt, why = step(phase, engaged=False)
@@ -119,3 +119,39 @@ def test_terminal_phases_stay_and_severities():
         assert ph.terminal
     assert severity_of(Phase.WAVE_OFF) == "warning" and severity_of(Phase.TRACK) == "info"
     assert Phase.TRACK.commanding and not Phase.STREAM.commanding
+
+
+@pytest.mark.parametrize("phase", [Phase.CLIMB, Phase.TRACK, Phase.DESCEND, Phase.WAVE_OFF, Phase.HOLD])
+def test_a_telemetry_gap_is_an_outage_and_wins_over_the_mode_change(phase):
+    nxt, why = step(phase, telemetry_gap_s=P.link_gap_s + 0.1, engaged=False)
+    assert nxt is Phase.LINK_LOST and "link lost" in why
+    assert step(phase, telemetry_gap_s=P.link_gap_s - 0.1)[0] is phase
+    assert not Phase.LINK_LOST.commanding and not Phase.LINK_LOST.terminal
+    assert severity_of(Phase.LINK_LOST) == "warning"
+
+
+def test_touchdown_link_loss_still_fails():
+    assert step(Phase.TOUCHDOWN, link_ok=False)[0] is Phase.FAILED
+    assert step(Phase.TOUCHDOWN, telemetry_gap_s=5.0) == (Phase.TOUCHDOWN, "")
+
+
+def test_link_lost_waits_then_resumes_or_holds():
+    back = dict(link_down=False, link_back_s=P.link_settle_s + 0.1, lost_wall_s=3.0)
+    assert step(Phase.LINK_LOST, link_down=True, lost_wall_s=1.0) == (Phase.LINK_LOST, "")
+    assert step(Phase.LINK_LOST, link_ok=False, lost_wall_s=1.0) == (Phase.LINK_LOST, "")
+    nxt, why = step(Phase.LINK_LOST, link_down=True, lost_wall_s=P.link_recovery_timeout_s + 1)
+    assert nxt is Phase.FAILED and "not back" in why
+    # back, but settling: the autopilot's failsafe keeps the vehicle
+    assert step(Phase.LINK_LOST, **{**back, "link_back_s": P.link_settle_s - 0.1})[0] is Phase.LINK_LOST
+    nxt, why = step(Phase.LINK_LOST, **back, attempts=1)
+    assert nxt is Phase.STREAM and "resuming" in why and "attempt 2" in why  # never straight into the descent
+    hold = dataclasses.replace(P, on_link_loss="hold")
+    nxt, why = transition(Phase.LINK_LOST, dataclasses.replace(OK, **back), hold)
+    assert nxt is Phase.FAILED and "hold" in why
+    nxt, why = step(Phase.LINK_LOST, **back, attempts=P.max_retries + 1)
+    assert nxt is Phase.FAILED and "no retries" in why
+    assert step(Phase.LINK_LOST, **back, armed=False)[0] is Phase.FAILED
+    nxt, why = step(Phase.LINK_LOST, **back, landed=True)
+    assert nxt is Phase.FAILED and "nothing to resume" in why
+    # the deck must be back too
+    assert step(Phase.LINK_LOST, **back, deck_age_s=math.inf)[0] is Phase.LINK_LOST

@@ -1,0 +1,309 @@
+"""Faults end to end (issue 8, item 2): ``sitl-bridge`` with its link fault injection and
+``companion`` as separate processes over UDP loopback, lockstep clock, PX4 persona.
+
+Each test names the fault and the outcome the companion's rules promise (``docs/safety.md``):
+
+* 10 % loss and 20 ms jitter, both directions: the landing completes, touchdown impulse below
+  the gain file's bound;
+* the deck data (ship, system 2) lost for 2 s during the descent: wave-off on the vehicle's own
+  state (a climb to the safe height over the mean deck), retry when the deck data return, landing;
+  with MAVLink 2 signing on both sides (signing end to end: every frame signed and checked);
+* the autopilot link lost for 3 s (every frame, both directions) during the descent: the companion
+  stops commanding (no setpoint reaches the simulator), PX4's offboard-loss failsafe takes the
+  vehicle (AUTO.LOITER); with ``on_link_loss: resume`` the companion re-engages from a climb and
+  lands, with ``hold`` it leaves the vehicle in the autopilot's hold mode, airborne;
+* the companion killed (SIGKILL) mid-descent: the simulated autopilot's failsafe (hold, then land
+  at MPC_LAND_SPEED) has the vehicle; no deck strike (closing speed at or above the 2 m/s
+  deck-operations limit), no fall into the sea; the companion's logs are readable.
+
+A shortened profile (20 s of tracking, 10 s on a retry) keeps each run to some 60-110 s of
+simulated time. Times of the fault windows are simulation time; the companion is started first
+so that the simulator's clock starts with its stream. Every process is killed at the end.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from companion.gainfile import default_gain_file_path, load_gain_file
+from companion.logs import read_ticks
+from companion.profile import PAPER_PROFILE_PATH
+
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
+
+BIN = Path(sys.executable).parent
+RUN_TIMEOUT_S = 240.0
+KEY = bytes(range(7, 39))
+TRACK_S = 20.0
+"""t0 of eq. 33 in the test profile: the descent starts about TRACK_S + 4 s into the run."""
+DESCENT_START_S = TRACK_S + 4.0
+STRIKE_SPEED_M_S = 2.0
+"""The deck-operations limit of the simulator's contact model (``deck_strike`` at or above)."""
+
+
+def _exe(name: str) -> list[str]:
+    path = BIN / name
+    if path.exists():
+        return [str(path)]
+    found = shutil.which(name)
+    if found:
+        return [found]
+    pytest.skip(f"{name} is not installed")
+
+
+def _need_fault_options() -> None:
+    out = subprocess.run(_exe("sitl-bridge") + ["--help"], capture_output=True, text=True, timeout=60).stdout
+    for opt in ("--loss", "--jitter-ms", "--outage", "--fault-systems", "--signing-key"):
+        if opt not in out:
+            pytest.skip(f"sitl-bridge has no {opt} yet")
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _kill(proc: subprocess.Popen | None) -> None:
+    if proc is None or proc.poll() is not None:
+        return
+    try:
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait(timeout=10)
+
+
+def _profile(tmp: Path, **over: object) -> Path:
+    over = {"track_duration_s": TRACK_S, "retry_track_duration_s": 10.0, "health_period_s": 2.0, **over}
+    lines = []
+    for line in PAPER_PROFILE_PATH.read_text().splitlines():
+        key = line.split(":", 1)[0].strip()
+        if key in over and not line.lstrip().startswith("#"):
+            line = f"{key}: {over.pop(key)}"
+        lines.append(line)
+    lines += [f"{k}: {v}" for k, v in over.items()]
+    path = tmp / "profile.yaml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _key(tmp: Path) -> Path:
+    p = tmp / "mavlink.key"
+    p.write_text(KEY.hex())
+    os.chmod(p, 0o600)
+    return p
+
+
+def _last_row(path: Path) -> dict[str, str] | None:
+    try:
+        lines = path.read_text().splitlines()
+    except FileNotFoundError:
+        return None
+    if len(lines) < 2:
+        return None
+    head, row = lines[0].split(","), lines[-1].split(",")
+    return dict(zip(head, row, strict=True)) if len(row) == len(head) else None
+
+
+def _fly(tmp: Path, sim_args: list[str], comp_args: list[str], duration_s: float,
+         kill_when=None) -> dict:  # noqa: ANN001
+    """Run the companion, then the simulator; wait for the companion (or SIGKILL it when
+    ``kill_when(last ticks.csv row)`` says so, then let the simulator run to its end)."""
+    _need_fault_options()
+    port = _free_udp_port()
+    rec, logs = tmp / "record", tmp / "companion"
+    sim = comp = None
+    killed_at = None
+    try:
+        comp = subprocess.Popen(
+            _exe("companion") + ["--autopilot", f"udpin:127.0.0.1:{port}", "--log", str(logs), "--link-timeout", "60",
+                                 "--max-time", str(RUN_TIMEOUT_S - 30), *comp_args],
+            stdout=subprocess.PIPE, stderr=open(tmp / "companion.err", "w"), text=True)
+        sim = subprocess.Popen(
+            _exe("sitl-bridge") + ["--url", f"udpout:127.0.0.1:{port}", "--autopilot-type", "px4", "--clock", "lockstep",
+                                   "--speedup", "10", "--duration", str(duration_s), "--record", str(rec),
+                                   "--log-level", "info", *sim_args],
+            stdout=subprocess.DEVNULL, stderr=open(tmp / "sim.err", "w"))
+        deadline = time.monotonic() + RUN_TIMEOUT_S
+        while comp.poll() is None and time.monotonic() < deadline:
+            if kill_when is not None:
+                row = _last_row(logs / "ticks.csv")
+                if row is not None and kill_when(row):
+                    comp.send_signal(signal.SIGKILL)
+                    killed_at = float(row["t_s"])
+                    break
+            time.sleep(0.01)
+        comp.wait(timeout=30)
+        out = comp.stdout.read() if comp.stdout else ""
+        code = comp.returncode
+        if kill_when is not None or code != 0:
+            sim.wait(timeout=RUN_TIMEOUT_S)  # the simulator flies on to its --duration
+    finally:
+        _kill(comp)
+        _kill(sim)
+    deadline = time.monotonic() + 30.0
+    while not (rec / "record.npz").exists() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    events = [json.loads(line) for line in (rec / "events.jsonl").read_text().splitlines() if line.strip()]
+    run = json.loads((logs / "run.json").read_text())
+    return {"code": code, "stdout": out, "run": run, "events": events, "record": np.load(rec / "record.npz"),
+            "ticks": read_ticks(logs / "ticks.csv"), "killed_at": killed_at,
+            "sim_err": (tmp / "sim.err").read_text(), "comp_err": (tmp / "companion.err").read_text()}
+
+
+def _transitions(run: dict) -> list[str]:
+    return [t[2] for t in run["transitions"]]
+
+
+def _why(r: dict) -> str:
+    return (f"exit {r['code']} {r['stdout']}\n{r['run'].get('transitions')}\n{r['events']}\n"
+            f"{r['comp_err'][-1500:]}\n{r['sim_err'][-1500:]}")
+
+
+def _touchdown_ok(r: dict, bound: float) -> dict:
+    td = [e for e in r["events"] if e["kind"] == "touchdown"]
+    assert td, _why(r)
+    assert td[0]["impulse_n_s"] < bound, td
+    assert not [e for e in r["events"] if e["kind"] in ("deck_strike", "sea")], r["events"]
+    return td[0]
+
+
+def _series(r: dict, name: str) -> np.ndarray:
+    a = r["record"][name]
+    return a.reshape(a.shape[0], -1)
+
+
+def test_ten_percent_loss_and_20ms_jitter_landing_within_the_bound(tmp_path):
+    gains = load_gain_file(default_gain_file_path())
+    r = _fly(tmp_path, ["--loss", "0.1", "--jitter-ms", "20", "--fault-seed", "11", "--seed", "2"],
+             ["--profile", str(_profile(tmp_path))], 200)
+    assert r["code"] == 0, _why(r)
+    td = _touchdown_ok(r, gains.impulse_bound_n_s)
+    run = r["run"]
+    assert _transitions(run)[-3:] == ["DESCEND", "TOUCHDOWN", "DONE"] and run["attempts"] == 1
+    # the faults were there: a tenth of the frames lost, the ticks answered what arrived
+    t_end = run["transitions"][-1][0]
+    assert 0.75 * 50 * t_end < run["ticks"] < 0.95 * 50 * t_end and run["tick_errors"] == 0
+    assert run["link_losses"] == 0  # 10 % loss never makes a gap of link_gap_s
+    print(f"loss+jitter: impulse {td['impulse_n_s']:.3f} N s (bound {gains.impulse_bound_n_s:.3f}), "
+          f"{run['ticks']} ticks in {t_end:.1f} s, rx_bad {run['rx_bad']} {run['rejections']}")
+
+
+def test_deck_outage_in_the_descent_waves_off_on_own_state_then_lands_signed(tmp_path):
+    """Also MAVLink 2 signing end to end: both processes sign, both check (no jitter here: a
+    reordered signed frame is a replay to MAVLink's signing, docs/safety.md)."""
+    gains = load_gain_file(default_gain_file_path())
+    key = _key(tmp_path)
+    t_out = DESCENT_START_S + 8.0
+    r = _fly(tmp_path, ["--outage", f"{t_out},2", "--fault-systems", "2", "--fault-direction", "to-companion",
+                        "--seed", "4", "--signing-key", str(key)],
+             ["--profile", str(_profile(tmp_path)), "--signing-key", str(key)], 200)
+    assert r["code"] == 0, _why(r)
+    _touchdown_ok(r, gains.impulse_bound_n_s)
+    tr = r["run"]["transitions"]
+    names = [t[2] for t in tr]
+    i = names.index("WAVE_OFF")
+    assert names[i - 1] == "DESCEND" and "deck data stale" in tr[i][3] and t_out < tr[i][0] < t_out + 1.0
+    assert names[i:] == ["WAVE_OFF", "CLIMB", "TRACK", "DESCEND", "TOUCHDOWN", "DONE"]
+    assert r["run"]["attempts"] == 2
+    # the wave-off flew on the vehicle's own state: it climbed while the deck data were missing
+    ticks = r["ticks"]
+    t = np.array(ticks["t_s"])
+    phase = np.array(ticks["phase"])
+    h = np.array(ticks["h_m"])
+    during = (phase == "WAVE_OFF") & (t < t_out + 2.0)
+    assert during.sum() > 50 and h[during][-1] > h[during][0] + 0.5
+    assert np.all(np.isfinite(np.array(ticks["thrust"])[during]))
+    # signing end to end: the companion took only well-signed frames, the simulator rejected none
+    run = r["run"]
+    link = run["link"]
+    assert run["signing"] and link["autopilot.signing.signed_ok"] > 10000
+    assert link["autopilot.signing.rejected"] == 0 and run["rx_bad"] == 0
+    assert "rx_bad_signature" not in r["sim_err"] and "rx_unsigned" not in r["sim_err"]
+
+
+def _outage_run(tmp_path, on_link_loss: str, duration_s: float) -> tuple[dict, float]:
+    t_out = DESCENT_START_S + 8.0
+    r = _fly(tmp_path, ["--outage", f"{t_out},3", "--seed", "5"],
+             ["--profile", str(_profile(tmp_path, on_link_loss=on_link_loss))], duration_s)
+    return r, t_out
+
+
+def _setpoint_times(r: dict) -> tuple[np.ndarray, np.ndarray]:
+    t = r["record"]["time_s"].reshape(-1)
+    sp = _series(r, "extra_sp_time_boot_ms")[:, 0]
+    return t, sp
+
+
+def test_autopilot_link_outage_hands_over_to_the_failsafe_then_resumes_from_a_climb(tmp_path):
+    gains = load_gain_file(default_gain_file_path())
+    r, t_out = _outage_run(tmp_path, "resume", 200)
+    assert r["code"] == 0, _why(r)
+    _touchdown_ok(r, gains.impulse_bound_n_s)
+    tr = r["run"]["transitions"]
+    names = [x[2] for x in tr]
+    i = names.index("LINK_LOST")
+    assert names[i - 1] == "DESCEND" and "link lost" in tr[i][3]
+    assert names[i:] == ["LINK_LOST", "STREAM", "ENGAGE", "CLIMB", "TRACK", "DESCEND", "TOUCHDOWN", "DONE"]
+    t_lost, t_resume = tr[i][0], tr[i + 1][0]
+    assert t_out + 2.5 < t_lost < t_out + 3.5  # found at the link's return
+    assert t_resume - t_lost >= 1.4  # the settling time, without commanding
+    # the simulator: PX4's failsafe took the vehicle, and no setpoint came while LINK_LOST
+    assert "Failsafe: offboard signal lost" in r["sim_err"]
+    t, sp_tb = _setpoint_times(r)
+    window = (t > t_lost + 0.1) & (t < t_resume - 0.05)
+    newest = np.nanmax(sp_tb[window]) * 1e-3
+    assert newest < t_out + 0.05, f"a setpoint for {newest:.2f} s reached the simulator while LINK_LOST"
+    fs = _series(r, "extra_ap_failsafe")[:, 0].astype(bool)
+    assert fs[(t > t_out + 1.2) & (t < t_lost)].all()
+    assert r["run"]["link_losses"] == 1 and r["run"]["resumes"] == 1 and r["run"]["attempts"] == 2
+
+
+def test_autopilot_link_outage_with_hold_leaves_the_vehicle_holding(tmp_path):
+    r, t_out = _outage_run(tmp_path, "hold", DESCENT_START_S + 30.0)
+    assert r["code"] == 4, _why(r)
+    names = _transitions(r["run"])
+    assert names[-2:] == ["LINK_LOST", "FAILED"] and "on_link_loss: hold" in r["run"]["reason"]
+    t = r["record"]["time_s"].reshape(-1)
+    mode = _series(r, "extra_ap_custom_mode")[:, 0].astype(np.int64)
+    armed = _series(r, "armed")[:, 0].astype(bool)
+    after = t > t_out + 6.5  # past PX4's hold time before its failsafe lands (COM_FAIL_ACT_T = 5 s)
+    assert np.all(mode[after] == (4 << 16 | 3 << 24)) and armed[after].all()  # AUTO.LOITER, no landing
+    assert not r["events"], r["events"]  # airborne: no contact at all
+    assert "Failsafe: landing" not in r["sim_err"]
+
+
+def test_sigkill_mid_descent_leaves_the_autopilot_to_its_failsafe_without_a_deck_strike(tmp_path):
+    """The companion is SIGKILLed just after ``kill_t``; to the simulator it dies at exactly
+    ``kill_t`` (everything it sends from then on is dropped), so that the run is the same whatever
+    the few milliseconds the kill takes: the failsafe's landing meets the deck at a phase that
+    depends on when it starts (0.1 s earlier or later changes the contact speed by up to 0.8 m/s)."""
+    gains = load_gain_file(default_gain_file_path())
+    kill_t = DESCENT_START_S + 10.0
+    r = _fly(tmp_path, ["--seed", "1", "--outage", f"{kill_t},1000", "--fault-direction", "from-companion"],
+             ["--profile", str(_profile(tmp_path))], DESCENT_START_S + 40.0,
+             kill_when=lambda row: row["phase"] == "DESCEND" and float(row["t_s"]) >= kill_t + 0.04)
+    assert r["killed_at"] is not None and r["code"] == -signal.SIGKILL, _why(r)
+    assert "Failsafe: offboard signal lost" in r["sim_err"]
+    contacts = [e for e in r["events"] if e["kind"] in ("touchdown", "bounce", "deck_strike")]
+    assert not [e for e in r["events"] if e["kind"] in ("deck_strike", "sea")], r["events"]
+    assert all(e["rel_vertical_speed_m_s"] < STRIKE_SPEED_M_S for e in contacts)
+    # the companion's logs after SIGKILL: every ticks.csv row whole, run.json whole
+    assert r["run"]["health"]["ticks"] > 0 and "exit_code" not in r["run"]
+    td = contacts[0] if contacts else None
+    print(f"SIGKILL at {r['killed_at']:.2f} s: autopilot failsafe; first contact "
+          + (f"{td['kind']} at {td['time_s']:.2f} s, {td['rel_vertical_speed_m_s']:.2f} m/s, impulse "
+             f"{td['impulse_n_s']:.3f} N s (certified bound {gains.impulse_bound_n_s:.3f})" if td else "none"))
