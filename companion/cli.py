@@ -59,6 +59,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--profile", metavar="FILE", default=None, help="landing profile [companion/data/profile_paper.yaml]")
     p.add_argument("--autopilot-type", choices=("auto", "px4", "ardupilot"), default="auto",
                    help="flight stack; auto: from HEARTBEAT.autopilot [auto]")
+    p.add_argument("--controller", choices=("ie", "pid"), default="ie",
+                   help="altitude law: ie (invariant ellipsoid, the gain file's K) or pid (the baseline) [ie]")
     p.add_argument("--log", metavar="DIR", default=None,
                    help="log directory (companion.tlog, ticks.csv, run.json, companion.log) [./companion-logs/<time>]")
     p.add_argument("--no-log", action="store_true", help="write no log files")
@@ -236,9 +238,10 @@ def main(argv: list[str] | None = None) -> int:
         command_timeout_s=profile.command_timeout_s, command_retries=profile.command_retries,
         forced_kind=loaded["kind"]))
     identity = {"files": loaded["files"], "autopilot_url": args.autopilot, "ship_url": args.ship or args.autopilot,
-                "signing": loaded["key"] is not None, "version": __version__}
+                "signing": loaded["key"] is not None, "version": __version__, "altitude_law": args.controller}
     daemon = Daemon(DaemonConfig(profile, loaded["vehicle"], loaded["gains"], link_timeout_s=args.link_timeout,
-                                 forced_kind=loaded["kind"], identity=identity), link, logs)
+                                 forced_kind=loaded["kind"], controller=args.controller, identity=identity),
+                    link, logs)
 
     def on_signal(signum: int, _frame: Any) -> None:
         daemon.request_stop(f"signal {signal.Signals(signum).name}")

@@ -48,8 +48,7 @@ from companion.autopilot import (
     AutopilotProfile,
     profile_for,
 )
-from companion.constants import GRAVITY_M_S2
-from companion.control import reference as refs
+from companion.control.baseline import make_controller
 from companion.control.law import Command, LandingController, Measurement, Reference
 from companion.control.thrust import HOVER_MAX, HOVER_MIN, ThrustMapping
 from companion.link import (
@@ -64,6 +63,7 @@ from companion.link import (
     TxState,
 )
 from companion.logs import RunLogs
+from companion.procedure import LandingProcedure
 from companion.statemachine import Inputs, Phase, severity_of, transition
 
 log = logging.getLogger(__name__)
@@ -94,6 +94,9 @@ class DaemonConfig:
     link_timeout_s: float = 10.0
     """Deadline for the autopilot's first HEARTBEAT (wall clock)."""
     forced_kind: AutopilotKind | None = None
+    controller: str = "ie"
+    """Altitude law (:data:`companion.control.baseline.CONTROLLERS`): ``ie`` the invariant-ellipsoid
+    law of the gain file, ``pid`` the PID baseline tuned at the gain file's ``u_max``."""
     identity: dict[str, Any] = field(default_factory=dict)
     """Extra items for ``run.json`` (files and their hashes, options)."""
 
@@ -118,7 +121,6 @@ class Daemon:
         self.link = link
         self.logs = logs
         self.clock = clock
-        self.phase = Phase.WAIT_LINK
         self.phase_reason = "start"
         self.transitions: list[tuple[float, str, str, str]] = []
         self.exit_code: ExitCode | None = None
@@ -138,36 +140,19 @@ class Daemon:
         self.ap_profile: AutopilotProfile | None = None
         kind = config.forced_kind or AutopilotKind.PX4
         self.thrust_map = self._thrust_mapping(kind, None, "fallback")
-        self.controller = LandingController(config.gains, config.vehicle, config.profile, self.thrust_map)
+        self.controller: LandingController = make_controller(config.controller, config.gains, config.vehicle,
+                                                             config.profile, self.thrust_map)
         self._last_cmd: Command | None = None
         self._last_ref: Reference | None = None
         self._last_setpoint: tuple[list[float], list[float], float, int] | None = None
         self.ticks = 0
         self.tick_errors = 0
-        # references and their state
-        self._deck_mean: float | None = None
-        self._deck_mean_t: float | None = None
-        self._pad_xy: np.ndarray | None = None
-        self._hold_pos: np.ndarray | None = None
-        self._yaw_hold: float | None = None
-        self._climb: tuple[float, float, float, float, float] | None = None  # t0, T, H0, rate0, H1
-        self._transfer: tuple[float, float, np.ndarray] | None = None  # t0, T, offset0
-        self._track_t0: float | None = None
-        self._track_duration = float(config.profile.track_duration_s)
-        self._descent = self._make_descent()
-        self._attraction_s = 0.0
-        self.attempts = 0
+        # the landing procedure (references, timers, phase-entry set-up): companion.procedure,
+        # the same code the campaign runs on a batch; B = 1 here, and it holds the phase
+        self.proc = LandingProcedure(config.profile, config.vehicle, 1, Phase.WAIT_LINK)
         self._stream_t0: float | None = None
         # accumulators on the telemetry clock
         self._t_prev: float | None = None
-        self._invalid_s = 0.0
-        self._contact_s = 0.0
-        self._rel_h_f: float | None = None
-        self._push_f: float | None = None
-        self._prev_vz: float | None = None
-        self._prev_thrust: tuple[float, float] | None = None
-        self._v_excess_s = 0.0
-        self._climb_done = False
         self.last_e: tuple[float, float] = (math.nan, math.nan)
         self.touchdown: dict[str, float] | None = None
         # faults: the telemetry gap of the latest tick, the autopilot's HEARTBEAT as of the latest
@@ -184,6 +169,29 @@ class Daemon:
         self._health_last: dict[str, int] = {}
         self.health_reports = 0
 
+    @property
+    def phase(self) -> Phase:
+        """The current phase (held by the landing procedure)."""
+        return self.proc.phase[0]
+
+    @phase.setter
+    def phase(self, value: Phase) -> None:
+        self.proc.set_phase(0, value)
+
+    @property
+    def attempts(self) -> int:
+        """Landing attempts so far (CLIMB entries)."""
+        return int(self.proc.attempts[0])
+
+    @property
+    def _yaw_hold(self) -> float | None:
+        y = float(self.proc.yaw_hold[0])
+        return None if math.isnan(y) else y
+
+    @property
+    def _attraction_s(self) -> float:
+        return float(self.proc.attraction_s[0])
+
     # ------------------------------------------------------------------------------------------
     # configuration
 
@@ -199,7 +207,8 @@ class Daemon:
         self.ap_profile = profile_for(kind)
         self.thrust_map = self._thrust_mapping(kind, hover, source)
         old = self.controller.state
-        self.controller = LandingController(self.cfg.gains, self.cfg.vehicle, self.profile, self.thrust_map)
+        self.controller = make_controller(self.cfg.controller, self.cfg.gains, self.cfg.vehicle, self.profile,
+                                          self.thrust_map)
         self.controller.state = old
         log.info("autopilot %s, hover thrust %.3f (%s)", kind.value, self.thrust_map.hover_thrust, self.thrust_map.hover_source)
 
@@ -439,63 +448,24 @@ class Daemon:
     def _deck_fresh(self) -> bool:
         return self.link.deck_age_s() <= self.profile.deck_timeout_s
 
+    def _deck_ok(self) -> np.ndarray:
+        return np.array([self.link.deck is not None and self._deck_fresh()])
+
+    def _raw_measurement(self) -> Measurement:
+        """The latest telemetry and deck as received (NaN where none yet)."""
+        pos, att, deck = self.link.position, self.link.attitude, self.link.deck
+        nan3 = np.full(3, np.nan)
+        return Measurement(np.asarray(pos.pos_ned_m, dtype=float) if pos is not None else nan3,
+                           np.asarray(pos.vel_ned_m_s, dtype=float) if pos is not None else nan3,
+                           np.asarray(att.q_ned_to_frd, dtype=float) if att is not None else np.full(4, np.nan),
+                           np.asarray(deck.pos_ned_m, dtype=float) if deck is not None else nan3,
+                           np.asarray(deck.vel_ned_m_s, dtype=float) if deck is not None else nan3)
+
     def _update_deck_mean(self, t: float) -> None:
         d = self.link.deck
-        if d is None or not self._deck_fresh():
+        if d is None:
             return
-        ds = -float(d.pos_ned_m[2]) - self.profile.pad_above_deck_m
-        if self._deck_mean is None:
-            self._deck_mean = ds
-        else:
-            dt = min(max(t - (self._deck_mean_t or t), 0.0), 1.0)
-            self._deck_mean += (ds - self._deck_mean) * min(1.0, dt / self.profile.deck_mean_time_constant_s)
-        self._deck_mean_t = t
-        self._pad_xy = np.array(d.pos_ned_m[:2], dtype=float)
-
-    def _frozen_pad(self) -> tuple[np.ndarray, np.ndarray]:
-        d_mean = self._deck_mean if self._deck_mean is not None else 0.0
-        xy = self._pad_xy if self._pad_xy is not None else (self._hold_pos[:2] if self._hold_pos is not None else np.zeros(2))
-        return (np.array([xy[0], xy[1], -(d_mean + self.profile.pad_above_deck_m)]), np.zeros(3))
-
-    def _uses_live_deck(self) -> bool:
-        return self.phase in (Phase.CLIMB, Phase.TRACK, Phase.DESCEND, Phase.TOUCHDOWN)
-
-    def _measurement(self, pos: PositionSample) -> tuple[Measurement, bool]:
-        att = self.link.attitude
-        live = self._uses_live_deck() and self._deck_fresh() and self.link.deck is not None
-        if live:
-            pad, pad_v = self.link.deck.pos_ned_m, self.link.deck.vel_ned_m_s
-        else:
-            pad, pad_v = self._frozen_pad()
-        return Measurement(pos.pos_ned_m, pos.vel_ned_m_s, att.q_ned_to_frd, pad, pad_v), live
-
-    def _reference(self, t: float, meas: Measurement) -> Reference:
-        p = self.profile
-        yaw = self._yaw_hold if self._yaw_hold is not None else 0.0
-        off = np.zeros(2)
-        off_v = np.zeros(2)
-        off_a = np.zeros(2)
-        if self._transfer is not None and self.phase not in (Phase.WAIT_LINK, Phase.STREAM, Phase.ENGAGE):
-            t0, dur, off0 = self._transfer
-            if t - t0 >= dur:
-                self._transfer = None  # over the pad: no offset any more
-            else:
-                off, off_v, off_a = refs.quintic(t - t0, dur, off0, np.zeros(2), np.zeros(2), np.zeros(2))
-        idle = self.phase is Phase.TOUCHDOWN
-        if self.phase in (Phase.TRACK, Phase.DESCEND, Phase.TOUCHDOWN) and self._track_t0 is not None:
-            h = self._descent(t - self._track_t0)
-        elif self.phase in (Phase.CLIMB, Phase.WAVE_OFF) and self._climb is not None:
-            c0, dur, h0, r0, h1 = self._climb
-            h = refs.smooth_climb(t - c0, dur, h0, r0, h1)
-        elif self.phase is Phase.HOLD:
-            h = refs.hold(p.safe_height_m)
-        else:
-            # before the companion flies: hold the height and place where streaming began
-            hold = self._hold_pos if self._hold_pos is not None else meas.pos_ned_m
-            deck = -float(meas.pad_pos_ned_m[2]) - p.pad_above_deck_m
-            h = refs.hold(-float(hold[2]) - deck)
-            off = np.asarray(hold[:2], dtype=float) - np.asarray(meas.pad_pos_ned_m[:2], dtype=float)
-        return Reference(h.height_m, h.rate_m_s, h.accel_m_s2, np.float64(yaw), off, off_v, off_a, idle)
+        self.proc.update_deck_mean(t, np.asarray(d.pos_ned_m, dtype=float), self._deck_ok())
 
     def _tick(self, pos: PositionSample) -> None:
         t = pos.time_s
@@ -512,18 +482,18 @@ class Daemon:
         if self.phase is Phase.LINK_LOST and self._link_back_tel_s is None and self.link.autopilot_age_s() <= \
                 self.profile.heartbeat_timeout_s:
             self._link_back_tel_s = t
-        if self._deck_mean is None:
+        if np.isnan(self.proc.deck_mean[0]):
             self._update_deck_mean(t)
         att = self.link.attitude
         valid = att is not None and self.link.attitude_age_s() <= self.profile.attitude_timeout_s
         cmd: Command | None = None
-        live = False
+        meas: Measurement | None = None
+        live = np.zeros(1, dtype=bool)
         if att is not None:
-            if self._yaw_hold is None:
-                self._yaw_hold = float(frames.yaw_of(att.q_ned_to_frd))
+            self.proc.hold_yaw(att.q_ned_to_frd)
             try:
-                meas, live = self._measurement(pos)
-                ref = self._reference(t, meas)
+                meas, live = self.proc.measurement(self._raw_measurement(), self._deck_ok())
+                ref = self.proc.reference(t, meas)
                 self._last_ref = ref
                 cmd = self.controller.update(t, meas, ref)
                 valid = valid and bool(cmd.finite)
@@ -532,14 +502,14 @@ class Daemon:
                 if self.tick_errors == 1:
                     log.exception("tick failed (counted; the last setpoint is repeated)")
                 cmd, valid = None, False
-        self._invalid_s = 0.0 if valid else self._invalid_s + dt
+        self.proc.update_invalid(np.array([valid]), dt)
         sent = self._send_tick(pos, cmd)
         latency_us = (self.clock() - pos.rx_wall_s) * 1e6 if sent else math.nan
         self._update_deck_mean(t)  # after the setpoint is out: it only feeds the frozen-deck references
         if cmd is not None:
             self._last_cmd = cmd
             self.last_e = (float(cmd.e1_m), float(cmd.e2_m_s))
-            self._accumulate(t, dt, pos, cmd, live)
+            self._accumulate(t, dt, pos, meas, cmd, live)
         self._evaluate(self.clock(), cmd)
         self._record_tick(t, pos, cmd, valid, latency_us)
 
@@ -563,37 +533,14 @@ class Daemon:
             self.link.send_named_value_float(pos.time_boot_ms, "ell_e2", float(cmd.e2_m_s))
         return True
 
-    def _accumulate(self, t: float, dt: float, pos: PositionSample, cmd: Command, live: bool) -> None:
-        p = self.profile
+    def _accumulate(self, t: float, dt: float, pos: PositionSample, meas: Measurement, cmd: Command,
+                    live: np.ndarray) -> None:
+        """The procedure's timers (:meth:`companion.procedure.LandingProcedure.accumulate`), then
+        the touchdown record for ``run.json``."""
+        self.proc.accumulate(t, dt, meas, cmd, live)
         rel_h = math.inf
-        if live and self.link.deck is not None:
+        if bool(live[0]) and self.link.deck is not None:
             rel_h = float(self.link.deck.pos_ned_m[2] - pos.pos_ned_m[2])
-        # contact: in the zone above the pad, and the pad pushes. The push is observed from the
-        # vehicle's own telemetry: h_ddot (from vz) minus the heave acceleration the last
-        # command's thrust produces, T c / m - g; both low-passed (the deck data are noisy)
-        k = 1.0 if p.touchdown_filter_s <= 0 else min(1.0, dt / p.touchdown_filter_s)
-        vz = float(pos.vel_ned_m_s[2])
-        if self._prev_vz is not None and self._prev_thrust is not None and dt > 0:
-            h_ddot = -(vz - self._prev_vz) / dt
-            push = h_ddot - (self._prev_thrust[0] * self._prev_thrust[1] / self.cfg.vehicle.mass_kg - GRAVITY_M_S2)
-            self._push_f = push if self._push_f is None else self._push_f + k * (push - self._push_f)
-        self._prev_vz = vz
-        self._prev_thrust = (float(cmd.thrust_n), float(cmd.tilt_cos)) if self.phase is not Phase.TOUCHDOWN else None
-        if self.phase is Phase.DESCEND and math.isfinite(rel_h):
-            self._rel_h_f = rel_h if self._rel_h_f is None else self._rel_h_f + k * (rel_h - self._rel_h_f)
-        else:
-            self._rel_h_f = None
-        contact = (self._rel_h_f is not None and self._rel_h_f <= p.touchdown_height_m
-                   and self._push_f is not None and self._push_f >= p.touchdown_force_m_s2)
-        self._contact_s = self._contact_s + dt if contact else 0.0
-        if self.phase is Phase.DESCEND and float(cmd.v_noise) > 1.0 + p.wave_off_v_margin:
-            self._v_excess_s += dt
-        else:
-            self._v_excess_s = 0.0
-        if self.phase in (Phase.CLIMB, Phase.WAVE_OFF) and self._climb is not None:
-            c0, dur, *_ = self._climb
-            tc = t - c0
-            self._climb_done = tc >= dur and (abs(float(cmd.e1_m)) <= p.climb_tolerance_m or tc >= dur + p.climb_timeout_s)
         if self.phase is Phase.DESCEND and self.touchdown is None and rel_h <= self.cfg.vehicle.landing_gear_height_m + 0.02:
             rel_v = float(self.link.deck.vel_ned_m_s[2] - pos.vel_ned_m_s[2]) if self.link.deck is not None else math.nan
             self.touchdown = {"t_s": t, "e1_m": float(cmd.e1_m), "e2_m_s": float(cmd.e2_m_s), "rel_speed_m_s": rel_v,
@@ -616,6 +563,7 @@ class Daemon:
         landed = (self.link.landed_state == MAV_LANDED_STATE_ON_GROUND and self.link.landed_state_rx_s is not None
                   and now - self.link.landed_state_rx_s < 1.5)
         att_ok = self.link.attitude is not None and self.link.attitude_age_s() <= p.attitude_timeout_s
+        pi = self.proc.inputs(0, t)
         return Inputs(
             phase_time_s=t - self._times.phase_start_tel_s,
             link_ok=self._link_ok(now),
@@ -627,21 +575,21 @@ class Daemon:
             setup_elapsed_s=(now - self._first_hb_wall) if self._first_hb_wall is not None else 0.0,
             telemetry_fresh=self.link.position is not None and att_ok,
             deck_age_s=self.link.deck_age_s(),
-            invalid_s=self._invalid_s,
+            invalid_s=pi["invalid_s"],
             streamed_s=(t - self._stream_t0) if self._stream_t0 is not None else 0.0,
             engaged=bool(hb is not None and ap is not None and ap.is_offboard(hb.custom_mode)),
             armed=bool(hb is not None and hb.armed),
             engage_error=self.engage_error,
-            climb_done=self._climb_done,
-            track_time_s=(t - self._track_t0) if self._track_t0 is not None else 0.0,
-            track_duration_s=self._track_duration,
-            attracted=self._track_t0 is not None and t - self._track_t0 >= self._attraction_s,
-            v_noise=float(self._last_cmd.v_noise) if self._last_cmd is not None else 0.0,
-            v_excess_s=self._v_excess_s,
-            contact_s=self._contact_s,
+            climb_done=pi["climb_done"],
+            track_time_s=pi["track_time_s"],
+            track_duration_s=pi["track_duration_s"],
+            attracted=pi["attracted"],
+            v_noise=pi["v_noise"],
+            v_excess_s=pi["v_excess_s"],
+            contact_s=pi["contact_s"],
             landed=landed,
             disarm_error=self.disarm_error,
-            attempts=max(self.attempts, 1),
+            attempts=pi["attempts"],
             telemetry_gap_s=self._gap_s if at_tick else 0.0,
             link_down=self._link_down(),
             link_back_s=(t - self._link_back_tel_s) if self._link_back_tel_s is not None else -math.inf,
@@ -692,30 +640,20 @@ class Daemon:
         if phase is Phase.STREAM:
             self._stream_t0 = None  # set by the first setpoint sent (what the autopilot counts)
             if pos is not None:
-                self._hold_pos = np.array(pos.pos_ned_m, dtype=float)
+                self.proc.hold_pos[0] = np.asarray(pos.pos_ned_m, dtype=float)
             if att is not None:
                 self.controller.reset(att.q_ned_to_frd)
-                self._yaw_hold = float(frames.yaw_of(att.q_ned_to_frd))
+                self.proc.yaw_hold[0] = float(frames.yaw_of(att.q_ned_to_frd))
         elif phase is Phase.ENGAGE:
             self._start_task("engage", self._engage_task())
-        elif phase is Phase.CLIMB:
-            self.attempts += 1
-            self._start_climb(t, self.profile.hover_height_m, live=True)
-            self._start_transfer(t)
-        elif phase is Phase.TRACK:
-            self._track_t0 = t
-            self._track_duration = (self.profile.track_duration_s if self.attempts <= 1
-                                    else self.profile.retry_track_duration_s)
-            self._descent = self._make_descent()
-            e0 = self._current_error(t)
-            self._attraction_s = float(self.controller.monitor.attraction_time_s(np.array(e0)))
+        if phase in (Phase.CLIMB, Phase.TRACK, Phase.WAVE_OFF, Phase.LINK_LOST):
+            # the procedure's set-up: climb and transfer, track and attraction time, references off
+            self.proc.enter(0, phase, t, self._raw_measurement(), bool(self._deck_ok()[0]), self.controller)
+        if phase is Phase.TRACK:
+            e0 = np.nan_to_num(self.proc.track_error(0, self._raw_measurement()), nan=0.0)
             log.info("tracking: e0 = (%.3f m, %.3f m/s), attraction time (eq. 28) %.2f s", e0[0], e0[1], self._attraction_s)
         elif phase is Phase.TOUCHDOWN:
             self._start_task("disarm", self._disarm_task())
-        elif phase is Phase.WAVE_OFF:
-            self._track_t0 = None
-            self._start_climb(t, self.profile.safe_height_m, live=False)
-            self._start_transfer(t)
         elif phase is Phase.FAILED:
             if old.commanding and old is not Phase.TOUCHDOWN:  # never ask a vehicle on the deck to hold
                 self._request_hold_mode()
@@ -726,63 +664,12 @@ class Daemon:
         elif phase is Phase.LINK_LOST:
             self.link_losses += 1
             self._lost_wall_s = self.clock()
-            self._track_t0 = None
-            self._climb = None
-            self._transfer = None
             # entered at a tick that shows the gap: that tick is the link's return
             self._link_back_tel_s = t if self._gap_s > self.profile.link_gap_s else None
             log.warning("autopilot link lost (outage %d): not commanding, on_link_loss = %s",
                         self.link_losses, self.profile.on_link_loss)
         if old is Phase.LINK_LOST and phase is Phase.STREAM:
             self.resumes += 1
-
-    def _make_descent(self) -> refs.LandingDescent:
-        p = self.profile
-        return refs.LandingDescent(p.hover_height_m, p.final_height_m, self._track_duration, p.descent_duration_s,
-                                   p.pad_above_deck_m + p.final_sink_height_m, p.final_sink_rate_m_s,
-                                   p.final_sink_accel_m_s2)
-
-    def _current_error(self, t: float) -> tuple[float, float]:
-        pos, deck = self.link.position, self.link.deck
-        if pos is None or deck is None:
-            return (0.0, 0.0)
-        p = self.profile
-        h = refs.sigmoid_descent(0.0, p.hover_height_m, p.final_height_m, self._track_duration, p.descent_duration_s)
-        ds = -float(deck.pos_ned_m[2]) - p.pad_above_deck_m
-        return (-float(pos.pos_ned_m[2]) - ds - float(h.height_m), -float(pos.vel_ned_m_s[2]) + float(deck.vel_ned_m_s[2]) - float(h.rate_m_s))
-
-    def _start_climb(self, t: float, target_h: float, live: bool) -> None:
-        pos = self.link.position
-        p = self.profile
-        if pos is None:
-            return
-        if live and self.link.deck is not None and self._deck_fresh():
-            ds = -float(self.link.deck.pos_ned_m[2]) - p.pad_above_deck_m
-            dsdot = -float(self.link.deck.vel_ned_m_s[2])
-        else:
-            ds = self._deck_mean if self._deck_mean is not None else 0.0
-            dsdot = 0.0
-        h0 = -float(pos.pos_ned_m[2]) - ds
-        r0 = -float(pos.vel_ned_m_s[2]) - dsdot
-        dur = float(refs.climb_duration_s(h0, target_h, p.climb_speed_m_s, p.climb_min_duration_s))
-        self._climb = (t, dur, h0, r0, float(target_h))
-        self._climb_done = False
-
-    def _start_transfer(self, t: float) -> None:
-        pos = self.link.position
-        if pos is None:
-            return
-        if self.phase is Phase.WAVE_OFF or self.link.deck is None or not self._deck_fresh():
-            pad_xy = self._frozen_pad()[0][:2]
-        else:
-            pad_xy = self.link.deck.pos_ned_m[:2]
-        off0 = np.asarray(pos.pos_ned_m[:2], dtype=float) - np.asarray(pad_xy, dtype=float)
-        speed = self.profile.lateral_transfer_speed_m_s
-        dur = float(np.hypot(*off0)) / speed if speed > 0 else 0.0
-        if dur <= 1e-3:
-            self._transfer = None
-            return
-        self._transfer = (t, max(dur, 1.0), off0)
 
     def _airborne_with_link(self) -> bool:
         hb = self.link.heartbeat

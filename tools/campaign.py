@@ -13,12 +13,12 @@ same numeric core the ``sitl-bridge`` process steps for one vehicle) flown by on
   ``demand_from_setpoint`` of :mod:`sitl_bridge.personas`, probed once and applied to the batch
   as the affine map it is, with ArduPilot's GUID_OPTIONS bit set as the companion sets it), and the
   world advances one control period holding that setpoint (the server's lockstep);
-* the landing procedure per member is :func:`companion.statemachine.transition`, called per
-  landing per tick, with the phase bookkeeping of :class:`companion.daemon.Daemon` (references
-  per phase, contact and ellipsoid timers, climb / wave-off / transfer set-up) mirrored
-  vectorised in :class:`BatchSequencer` (the daemon does it on its link; see the module notes
-  there). The link phases (WAIT_LINK, STREAM, ENGAGE) are skipped: a batch starts in CLIMB at
-  t = 0 with the vehicles hovering, armed, under the companion's control;
+* the landing procedure is :class:`companion.procedure.LandingProcedure` with batch B (the
+  references per phase, contact and ellipsoid timers, climb / wave-off / transfer set-up: the
+  very code the daemon runs with B = 1) and :func:`companion.statemachine.transition`, called
+  per landing per tick (:class:`BatchLanding`). Only the daemon's link work is left out: the link
+  phases (WAIT_LINK, STREAM, ENGAGE) are skipped, a batch starts in CLIMB at t = 0 with the
+  vehicles hovering, armed, under the companion's control, the deck data always fresh;
 * the figures are :func:`tools.landing_metrics.compute_metrics` on the tick-rate truth, the same
   function ``ship-landing`` uses on a run directory.
 
@@ -53,10 +53,9 @@ import numpy as np
 
 from companion import frames
 from companion.autopilot import AutopilotKind, profile_for
-from companion.constants import GRAVITY_M_S2, KNOT_M_S
-from companion.control import reference as refs
+from companion.constants import KNOT_M_S
 from companion.control.baseline import CONTROLLERS, PIDGains, make_controller, tune_pid
-from companion.control.law import Command, Measurement, Reference
+from companion.control.law import Command, Measurement
 from companion.control.thrust import ThrustMapping, check_hover
 from companion.errors import ConfigError
 from companion.gainfile import (
@@ -66,6 +65,7 @@ from companion.gainfile import (
     sea_state_gain_file_path,
 )
 from companion.params import VehicleParams, load_vehicle
+from companion.procedure import PHASES, LandingProcedure
 from companion.profile import LandingProfile, load_profile
 from companion.statemachine import Inputs, Phase, transition
 from tools.landing_metrics import (
@@ -178,250 +178,87 @@ class PersonaThrust:
 
 
 # ----------------------------------------------------------------------------------------------
-# The daemon's phase bookkeeping, vectorised
+# The landing procedure of a batch: companion.procedure, driven without a link
 # ----------------------------------------------------------------------------------------------
-class BatchSequencer:
-    """Per-member landing procedure: the daemon's references and timers, the state machine's rules.
+_CODE_OF = np.array([PHASE_CODE[ph.value] for ph in PHASES], dtype=np.int8)
 
-    Mirrors :class:`companion.daemon.Daemon` (``_measurement``, ``_reference``, ``_accumulate``,
-    ``_inputs``, ``_enter``) for B members at once; the transitions themselves are
-    :func:`companion.statemachine.transition`, per member.
+
+class BatchLanding:
+    """B landings through :class:`companion.procedure.LandingProcedure` (the daemon's own
+    procedure, batch B) and :func:`companion.statemachine.transition` per member.
+
+    Only what the daemon does on its link is replaced: the link phases are skipped (the batch
+    starts in CLIMB), the link inputs of :class:`companion.statemachine.Inputs` are constants
+    (link up, streamed, engaged, the deck data always fresh), arming is the world's.
     """
 
     def __init__(self, profile: LandingProfile, vehicle: VehicleParams, controller: Any, batch: int) -> None:
         self.p = profile
-        self.vehicle = vehicle
         self.ctrl = controller
         self.b = b = int(batch)
-        self.phase: list[Phase] = [Phase.CLIMB] * b
-        self.codes = np.full(b, PHASE_CODE[Phase.CLIMB.value], dtype=np.int8)
+        self.proc = LandingProcedure(profile, vehicle, b, Phase.CLIMB)
+        self.deck_ok = np.ones(b, dtype=bool)
         self.phase_t0 = np.zeros(b)
-        self.attempts = np.zeros(b, dtype=np.int64)
-        self.wave_offs = np.zeros(b, dtype=np.int64)
-        self.climb = np.full((b, 5), np.nan)  # t0, T, H0, rate0, H1
-        self.transfer_t0 = np.full(b, np.nan)
-        self.transfer_dur = np.ones(b)
-        self.transfer_off0 = np.zeros((b, 2))
-        self.track_t0 = np.full(b, np.nan)
-        self.track_duration = np.full(b, float(profile.track_duration_s))
-        self.attraction_s = np.zeros(b)
-        self.invalid_s = np.zeros(b)
-        self.contact_s = np.zeros(b)
-        self.v_excess_s = np.zeros(b)
-        self.climb_done = np.zeros(b, dtype=bool)
-        self.deck_mean = np.full(b, np.nan)
-        self.deck_mean_t = np.full(b, np.nan)
-        self.pad_xy = np.zeros((b, 2))
-        self.yaw_hold = np.zeros(b)
         self.armed = np.ones(b, dtype=bool)
-        self.last_v_noise = np.zeros(b)
-        self._prev_vz: np.ndarray | None = None
-        self._prev_thrust = np.full(b, np.nan)
-        self._prev_tilt = np.ones(b)
-        self._push_f = np.full(b, np.nan)
-        self._rel_h_f = np.full(b, np.nan)
         self.transitions: list[tuple[float, int, str, str, str]] = []
-        self._t = 0.0
-        self._meas: Measurement | None = None
 
-    # -- per tick, in the daemon's order ----------------------------------------------------------
+    @property
+    def phase(self) -> list[Phase]:
+        return self.proc.phase
+
+    @property
+    def codes(self) -> np.ndarray:
+        """Phases as :data:`tools.landing_metrics.PHASE_CODE`."""
+        return _CODE_OF[self.proc.codes]
+
+    @property
+    def attempts(self) -> np.ndarray:
+        return self.proc.attempts
+
+    @property
+    def wave_offs(self) -> np.ndarray:
+        return self.proc.wave_offs
+
     def start(self, t: float, meas: Measurement) -> None:
         """The vehicles hover under the companion's control: reset the law, enter CLIMB."""
-        self._t = t
-        self._meas = meas
-        self.yaw_hold = np.asarray(frames.yaw_of(meas.q_ned_to_frd), dtype=float)
+        self.proc.hold_yaw(meas.q_ned_to_frd)
         self.ctrl.reset(meas.q_ned_to_frd)
-        self.update_deck_mean(t, meas)
+        self.proc.update_deck_mean(t, meas.pad_pos_ned_m, self.deck_ok)
         for i in range(self.b):
-            self._enter(i, Phase.CLIMB, "start (in-process: link, stream and engage skipped)")
-
-    def update_deck_mean(self, t: float, meas: Measurement) -> None:
-        ds = -meas.pad_pos_ned_m[:, 2] - self.p.pad_above_deck_m
-        new = np.isnan(self.deck_mean)
-        dt = np.clip(t - np.where(new, t, self.deck_mean_t), 0.0, 1.0)
-        gain = np.minimum(1.0, dt / self.p.deck_mean_time_constant_s)
-        self.deck_mean = np.where(new, ds, self.deck_mean + (ds - self.deck_mean) * gain)
-        self.deck_mean_t[:] = t
-        self.pad_xy = np.array(meas.pad_pos_ned_m[:, :2], dtype=float)
-
-    def live(self) -> np.ndarray:
-        return np.isin(self.codes, [PHASE_CODE[x.value] for x in (Phase.CLIMB, Phase.TRACK, Phase.DESCEND, Phase.TOUCHDOWN)])
-
-    def controller_measurement(self, meas: Measurement) -> Measurement:
-        """The deck the controller flies on: live, or the frozen mean pad (wave-off, hold)."""
-        live = self.live()
-        if live.all():
-            return meas
-        frozen = np.zeros((self.b, 3))
-        frozen[:, :2] = self.pad_xy
-        frozen[:, 2] = -(self.deck_mean + self.p.pad_above_deck_m)
-        pad = np.where(live[:, None], meas.pad_pos_ned_m, frozen)
-        pad_v = np.where(live[:, None], meas.pad_vel_ned_m_s, 0.0)
-        return Measurement(meas.pos_ned_m, meas.vel_ned_m_s, meas.q_ned_to_frd, pad, pad_v)
-
-    def reference(self, t: float) -> Reference:
-        p = self.p
-        c = self.codes
-        track = np.isin(c, [PHASE_CODE[x.value] for x in (Phase.TRACK, Phase.DESCEND, Phase.TOUCHDOWN)]) & ~np.isnan(self.track_t0)
-        climb = np.isin(c, [PHASE_CODE[x.value] for x in (Phase.CLIMB, Phase.WAVE_OFF)]) & ~np.isnan(self.climb[:, 0])
-        hold = c == PHASE_CODE[Phase.HOLD.value]
-        s = refs.landing_descent(np.where(track, t - self.track_t0, 0.0), p.hover_height_m, p.final_height_m,
-                                 self.track_duration, p.descent_duration_s,
-                                 p.pad_above_deck_m + p.final_sink_height_m, p.final_sink_rate_m_s,
-                                 p.final_sink_accel_m_s2)
-        cl = np.where(np.isnan(self.climb), 1.0, self.climb)
-        q = refs.smooth_climb(t - cl[:, 0], cl[:, 1], cl[:, 2], cl[:, 3], cl[:, 4])
-        h = np.where(track, s.height_m, np.where(climb, q.height_m, p.safe_height_m))
-        hr = np.where(track, s.rate_m_s, np.where(climb, q.rate_m_s, 0.0))
-        ha = np.where(track, s.accel_m_s2, np.where(climb, q.accel_m_s2, 0.0))
-        if not (track | climb | hold).all():  # terminal members: hold where they are (not flown)
-            other = ~(track | climb | hold)
-            h = np.where(other, p.safe_height_m, h)
-        has_tr = ~np.isnan(self.transfer_t0)
-        off = np.zeros((self.b, 2))
-        off_v = np.zeros((self.b, 2))
-        off_a = np.zeros((self.b, 2))
-        if has_tr.any():
-            tt = np.where(has_tr, t - self.transfer_t0, 0.0)[:, None]
-            z2 = np.zeros((self.b, 2))
-            o, ov, oa = refs.quintic(tt, self.transfer_dur[:, None], self.transfer_off0, z2, z2, z2)
-            off = np.where(has_tr[:, None], o, 0.0)
-            off_v = np.where(has_tr[:, None], ov, 0.0)
-            off_a = np.where(has_tr[:, None], oa, 0.0)
-        idle = c == PHASE_CODE[Phase.TOUCHDOWN.value]
-        return Reference(h, hr, ha, self.yaw_hold, off, off_v, off_a, idle)
-
-    def accumulate(self, t: float, dt: float, meas: Measurement, cmd: Command) -> None:
-        p = self.p
-        c = self.codes
-        live = self.live()
-        self.invalid_s = np.where(np.asarray(cmd.finite, dtype=bool), 0.0, self.invalid_s + dt)
-        rel_h = np.where(live, meas.pad_pos_ned_m[:, 2] - meas.pos_ned_m[:, 2], np.inf)
-        e1 = np.asarray(cmd.e1_m, dtype=float)
-        v = np.asarray(cmd.v_noise, dtype=float)
-        desc = c == PHASE_CODE[Phase.DESCEND.value]
-        # the daemon's contact observer: in the zone above the pad (low-passed height) and the pad
-        # pushes (h_ddot from vz minus the last command's T c / m - g, low-passed)
-        k = 1.0 if p.touchdown_filter_s <= 0 else min(1.0, dt / p.touchdown_filter_s)
-        vz = np.asarray(meas.vel_ned_m_s[:, 2], dtype=float)
-        if self._prev_vz is not None and dt > 0:
-            h_ddot = -(vz - self._prev_vz) / dt
-            push = h_ddot - (self._prev_thrust * self._prev_tilt / self.vehicle.mass_kg - GRAVITY_M_S2)
-            upd = ~np.isnan(self._prev_thrust)
-            first = upd & np.isnan(self._push_f)
-            self._push_f = np.where(first, push, np.where(upd, self._push_f + k * (push - self._push_f), self._push_f))
-        self._prev_vz = vz
-        td = c == PHASE_CODE[Phase.TOUCHDOWN.value]
-        self._prev_thrust = np.where(td, np.nan, np.asarray(cmd.thrust_n, dtype=float))
-        self._prev_tilt = np.asarray(cmd.tilt_cos, dtype=float)
-        zone = desc & np.isfinite(rel_h)
-        self._rel_h_f = np.where(zone, np.where(np.isnan(self._rel_h_f), rel_h, self._rel_h_f + k * (rel_h - self._rel_h_f)),
-                                 np.nan)
-        with np.errstate(invalid="ignore"):
-            contact = (self._rel_h_f <= p.touchdown_height_m) & (self._push_f >= p.touchdown_force_m_s2)
-        self.contact_s = np.where(contact, self.contact_s + dt, 0.0)
-        self.v_excess_s = np.where(desc & (v > 1.0 + p.wave_off_v_margin), self.v_excess_s + dt, 0.0)
-        climbing = np.isin(c, [PHASE_CODE[Phase.CLIMB.value], PHASE_CODE[Phase.WAVE_OFF.value]]) & ~np.isnan(self.climb[:, 0])
-        if climbing.any():
-            tc = t - self.climb[:, 0]
-            dur = self.climb[:, 1]
-            done = (tc >= dur) & ((np.abs(e1) <= p.climb_tolerance_m) | (tc >= dur + p.climb_timeout_s))
-            self.climb_done = np.where(climbing, done, self.climb_done)
-        self.last_v_noise = v
+            self._enter(i, Phase.CLIMB, "start (in-process: link, stream and engage skipped)", t, meas)
 
     def evaluate(self, t: float, meas: Measurement, landed: np.ndarray) -> None:
         """The state machine for every member not yet terminal (bounded chain of transitions)."""
-        self._t = t
-        self._meas = meas
         p = self.p
         for i in range(self.b):
-            ph = self.phase[i]
+            ph = self.proc.phase[i]
             if ph.terminal:
                 continue
             for _ in range(3):
-                inp = Inputs(
-                    phase_time_s=t - self.phase_t0[i], deck_age_s=0.0, invalid_s=float(self.invalid_s[i]),
-                    streamed_s=p.stream_before_engage_s, engaged=True, armed=bool(self.armed[i]),
-                    climb_done=bool(self.climb_done[i]),
-                    track_time_s=0.0 if math.isnan(self.track_t0[i]) else t - self.track_t0[i],
-                    track_duration_s=float(self.track_duration[i]),
-                    attracted=(not math.isnan(self.track_t0[i])) and t - self.track_t0[i] >= self.attraction_s[i],
-                    v_noise=float(self.last_v_noise[i]), v_excess_s=float(self.v_excess_s[i]),
-                    contact_s=float(self.contact_s[i]), landed=bool(landed[i]), attempts=max(int(self.attempts[i]), 1))
+                inp = Inputs(phase_time_s=t - self.phase_t0[i], deck_age_s=0.0, streamed_s=p.stream_before_engage_s,
+                             engaged=True, armed=bool(self.armed[i]), landed=bool(landed[i]),
+                             **self.proc.inputs(i, t))
                 nxt, reason = transition(ph, inp, p)
                 if nxt is ph:
                     break
-                self._enter(i, nxt, reason)
+                self._enter(i, nxt, reason, t, meas)
                 ph = nxt
+
+    def _enter(self, i: int, phase: Phase, reason: str, t: float, meas: Measurement) -> None:
+        old = self.proc.phase[i]
+        self.phase_t0[i] = t
+        self.transitions.append((t, i, old.value, phase.value, reason))
+        self.proc.enter(i, phase, t, meas, bool(self.deck_ok[i]), self.ctrl)
 
     def disarm_due(self, t: float) -> np.ndarray:
         """Members that have idled ``touchdown_idle_s`` in TOUCHDOWN (the daemon's disarm command)."""
-        td = self.codes == PHASE_CODE[Phase.TOUCHDOWN.value]
+        td = self.proc.in_phase(Phase.TOUCHDOWN)
         return td & (t - self.phase_t0 >= self.p.touchdown_idle_s) & self.armed
 
     @property
     def finished(self) -> bool:
         """Every member is terminal or holding (no retries left)."""
-        return all(ph.terminal or ph is Phase.HOLD for ph in self.phase)
-
-    # -- phase entry (the daemon's _enter) ------------------------------------------------------
-    def _enter(self, i: int, phase: Phase, reason: str) -> None:
-        t = self._t
-        old = self.phase[i]
-        self.phase[i] = phase
-        self.codes[i] = PHASE_CODE[phase.value]
-        self.phase_t0[i] = t
-        self.transitions.append((t, i, old.value, phase.value, reason))
-        if phase is Phase.CLIMB:
-            self.attempts[i] += 1
-            self._start_climb(i, self.p.hover_height_m, live=True)
-            self._start_transfer(i, live=True)
-        elif phase is Phase.TRACK:
-            self.track_t0[i] = t
-            self.track_duration[i] = self.p.track_duration_s if self.attempts[i] <= 1 else self.p.retry_track_duration_s
-            e0 = self._current_error(i)
-            self.attraction_s[i] = float(self.ctrl.monitor.attraction_time_s(np.array(e0)))
-        elif phase is Phase.WAVE_OFF:
-            self.wave_offs[i] += 1
-            self.track_t0[i] = np.nan
-            self._start_climb(i, self.p.safe_height_m, live=False)
-            self._start_transfer(i, live=False)
-
-    def _current_error(self, i: int) -> tuple[float, float]:
-        m = self._meas
-        p = self.p
-        h = refs.sigmoid_descent(0.0, p.hover_height_m, p.final_height_m, self.track_duration[i], p.descent_duration_s)
-        ds = -float(m.pad_pos_ned_m[i, 2]) - p.pad_above_deck_m
-        return (-float(m.pos_ned_m[i, 2]) - ds - float(h.height_m),
-                -float(m.vel_ned_m_s[i, 2]) + float(m.pad_vel_ned_m_s[i, 2]) - float(h.rate_m_s))
-
-    def _start_climb(self, i: int, target_h: float, live: bool) -> None:
-        m = self._meas
-        p = self.p
-        if live:
-            ds = -float(m.pad_pos_ned_m[i, 2]) - p.pad_above_deck_m
-            dsdot = -float(m.pad_vel_ned_m_s[i, 2])
-        else:
-            ds = float(self.deck_mean[i])
-            dsdot = 0.0
-        h0 = -float(m.pos_ned_m[i, 2]) - ds
-        r0 = -float(m.vel_ned_m_s[i, 2]) - dsdot
-        dur = float(refs.climb_duration_s(h0, target_h, p.climb_speed_m_s, p.climb_min_duration_s))
-        self.climb[i] = (self._t, dur, h0, r0, float(target_h))
-        self.climb_done[i] = False
-
-    def _start_transfer(self, i: int, live: bool) -> None:
-        m = self._meas
-        pad_xy = m.pad_pos_ned_m[i, :2] if live else self.pad_xy[i]
-        off0 = np.asarray(m.pos_ned_m[i, :2], dtype=float) - np.asarray(pad_xy, dtype=float)
-        speed = self.p.lateral_transfer_speed_m_s
-        dur = float(np.hypot(*off0)) / speed if speed > 0 else 0.0
-        if dur <= 1e-3:
-            self.transfer_t0[i] = np.nan
-            return
-        self.transfer_t0[i] = self._t
-        self.transfer_dur[i] = max(dur, 1.0)
-        self.transfer_off0[i] = off0
+        return all(ph.terminal or ph is Phase.HOLD for ph in self.proc.phase)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -491,7 +328,7 @@ def run_batch(task: BatchTask, progress: Callable[[float], None] | None = None) 
     pt = PersonaThrust(task.persona, vehicle)
     pid = PIDGains(**task.pid) if task.pid else None
     ctrl = make_controller(task.controller, gains, vehicle, profile, pt.thrust_mapping(vehicle.mass_kg), (b,), pid=pid)
-    seq = BatchSequencer(profile, vehicle, ctrl, b)
+    seq = BatchLanding(profile, vehicle, ctrl, b)
 
     n_sub = int(round(world.config.physics_rate_hz / profile.control_rate_hz))
     if abs(n_sub * profile.control_rate_hz - world.config.physics_rate_hz) > 1e-6:
@@ -527,12 +364,13 @@ def run_batch(task: BatchTask, progress: Callable[[float], None] | None = None) 
             dt = min(max(t - t_prev, 0.0), profile.max_tick_dt_s)
         t_prev = t
         c0 = time.perf_counter()
-        cm = seq.controller_measurement(meas)
-        ref = seq.reference(t)
+        cm, live = seq.proc.measurement(meas, seq.deck_ok)
+        ref = seq.proc.reference(t, cm)
         cmd = ctrl.update(t, cm, ref)
         c1 = time.perf_counter()
-        seq.update_deck_mean(t, meas)  # after the command, as the daemon (it feeds the frozen deck only)
-        seq.accumulate(t, dt, cm, cmd)
+        seq.proc.update_invalid(np.asarray(cmd.finite, dtype=bool), dt)
+        seq.proc.update_deck_mean(t, meas.pad_pos_ned_m, seq.deck_ok)  # after the command, as the daemon
+        seq.proc.accumulate(t, dt, cm, cmd, live)
         # the truth at this tick (the metrics' input)
         tr, dk = world.truth(), world.deck_truth()
         t_hist[k] = t
@@ -557,12 +395,12 @@ def run_batch(task: BatchTask, progress: Callable[[float], None] | None = None) 
             extra["vy_m_s"][k] = tr.vel_ned_m_s[:, 1]
             extra["yaw_rad"][k] = yaw
         # the state machine, then the autopilot applies this tick's setpoint (lockstep)
-        seq.evaluate(t, cm, world.landed)
+        seq.evaluate(t, meas, world.landed)
         due = seq.disarm_due(t)
         if due.any():
             seq.armed &= ~due
             world.set_armed(seq.armed)
-            seq.evaluate(t, cm, world.landed)
+            seq.evaluate(t, meas, world.landed)
         seq_s += time.perf_counter() - c1
         ctrl_s += c1 - c0
         if k == n_ticks - 1 or (not task.full_horizon and seq.finished):

@@ -72,6 +72,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=1, help="seed of the sea, the wind and the noise")
     p.add_argument("--autopilot-type", choices=("px4", "ardupilot"), default="px4", help="the simulated firmware")
     p.add_argument("--gains", default=None, help="gain file (default: gains/paper_ss6.yaml)")
+    p.add_argument("--controller", choices=("ie", "pid"), default="ie",
+                   help="the companion's altitude law: ie (invariant ellipsoid) or pid (the baseline)")
     p.add_argument("--realtime", action="store_true", help="run on the wall clock instead of lockstep")
     p.add_argument("--deck", choices=("sines", "stochastic"), default="sines",
                    help="deck heave: eq. 32's sum of sines, or the stochastic deck of Section IV.D")
@@ -192,11 +194,13 @@ def run(args: argparse.Namespace) -> int:
     if args.wind_kt is not None:
         sim += ["--wind-kt", f"{args.wind_kt:g}"]
     comp = [sys.executable, "-m", "companion", "--autopilot", f"udpin:127.0.0.1:{port}", "--gains", str(gains_path),
-            "--autopilot-type", args.autopilot_type, "--log", str(out / lm.RUN_COMPANION_DIR),
+            "--autopilot-type", args.autopilot_type, "--controller", args.controller,
+            "--log", str(out / lm.RUN_COMPANION_DIR),
             "--link-timeout", "30", "--max-time", f"{args.timeout:g}", "-v"]
     if args.hold:
         comp += ["--profile", str(hold_profile(out / "profile_hold.yaml", args.hold_time))]
     scenario = {"sea_state": args.sea_state, "wind_kt": args.wind_kt, "seed": args.seed, "autopilot": args.autopilot_type,
+                "controller": args.controller,
                 "gains": str(gains_path), "gains_sha256": gains.sha256, "clock": "realtime" if args.realtime else "lockstep",
                 "deck": args.deck, "hold": bool(args.hold), "duration_s": sim_s, "port": port,
                 "sitl_bridge_argv": sim[1:], "companion_argv": comp[1:]}

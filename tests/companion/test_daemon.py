@@ -239,3 +239,20 @@ def test_telemetry_that_stops_while_heartbeats_go_on_is_a_link_loss():
         w.receive()
         w.step(dt)
     assert d.phase is Phase.LINK_LOST and "link lost" in d.phase_reason
+
+
+def test_controller_option_selects_the_pid_baseline_and_keeps_it_on_reconfigure():
+    from companion.autopilot import AutopilotKind
+    from companion.control.baseline import PIDLandingController
+    from companion.gainfile import default_gain_file_path, load_gain_file
+
+    world = FakeWorld(WorldConfig())
+    clock = lambda: world.t  # noqa: E731
+    link = CompanionLink(Transport(world.companion_conn), None, LinkConfig(), clock=clock)
+    cfg = DaemonConfig(load_profile(), load_vehicle(), load_gain_file(default_gain_file_path()), controller="pid")
+    d = Daemon(cfg, link, None, clock=clock)
+    assert isinstance(d.controller, PIDLandingController)
+    d._configure(AutopilotKind.ARDUPILOT, 0.4, "MOT_THST_HOVER")  # noqa: SLF001 - what setup does
+    assert isinstance(d.controller, PIDLandingController) and d.thrust_map.hover_thrust == 0.4
+    ie = Daemon(dataclasses.replace(cfg, controller="ie"), link, None, clock=clock)
+    assert type(ie.controller).__name__ == "LandingController"
