@@ -140,11 +140,13 @@ def build_parser() -> argparse.ArgumentParser:
                    default="realtime",
                    help="realtime: wall clock; speedup: --speedup times the wall clock; lockstep: "
                         "advance a telemetry frame only when the setpoint for the last "
-                        "LOCAL_POSITION_NED has arrived (or after --lockstep-timeout); selfstep: "
+                        "LOCAL_POSITION_NED has arrived (or after --lockstep-timeout), held at "
+                        "t = 0 until the first setpoint (deterministic); selfstep: "
                         "as fast as possible, never waits (benchmark)")
     c.add_argument("--speedup", type=_float, default=1.0,
-                   help="pacing factor of --clock speedup, and of lockstep while no setpoint "
-                        "stream has begun or after 3 timeouts in a row")
+                   help="pacing factor of --clock speedup, of lockstep after 3 timeouts in a "
+                        "row, and of lockstep's re-sending of the t = 0 telemetry while it holds "
+                        "the world before the first setpoint")
     c.add_argument("--lockstep-timeout", type=_float, default=0.2,
                    help="longest wait for a frame's setpoint in lockstep (s, wall)")
     c.add_argument("--duration", type=_float, default=None,

@@ -10,8 +10,13 @@ since start). The clock decides when the server may advance it:
   (``time_boot_ms >= frame time``, received after the frame was sent), or after
   ``lockstep_timeout_s`` of wall time. Between frames it runs as fast as the CPU allows. After
   ``max_consecutive_timeouts`` timeouts in a row it free-runs (paced at ``speedup``, default
-  real time) until setpoints resume. Before the stream begins it is paced the same way, so that
-  a companion has real time to connect, request streams and start streaming.
+  real time) until setpoints resume. Before the stream begins the world is **held** at its start
+  time (:attr:`SimClock.holding`): the server keeps answering commands and parameters and
+  re-sends the start instant's telemetry (HEARTBEAT, the frame, ...) at the nominal rates
+  scaled by ``speedup`` on the wall clock, so that a companion can connect, request streams and
+  start streaming however long it takes to start; the first SET_ATTITUDE_TARGET ends the hold.
+  So a seeded run in lockstep does not depend on how fast the peer starts (``docs/world.md``,
+  "Clock"). ``hold_at_start=False`` restores pacing before the stream instead.
 * ``selfstep``: never waits and never paces (the benchmark, batch runs without a peer).
 
 The clock does no I/O and reads the wall clock through an injected function, so that it can
@@ -56,7 +61,9 @@ class ClockConfig:
     (s, wall) is the longest wait for a frame's setpoint; ``max_consecutive_timeouts`` (-)
     timeouts in a row switch lockstep to free-running; ``max_lag_s`` (s, wall) is how far the
     paced clock may fall behind before it gives up catching up (re-anchors, counted as an
-    overrun); ``duration_s`` (s, simulation) stops the run, None runs until stopped.
+    overrun); ``duration_s`` (s, simulation) stops the run, None runs until stopped;
+    ``hold_at_start`` holds lockstep's world at its start time until the setpoint stream begins
+    (otherwise it is paced at ``speedup`` until then).
     """
 
     mode: ClockMode = ClockMode.REALTIME
@@ -65,6 +72,7 @@ class ClockConfig:
     max_consecutive_timeouts: int = 3
     max_lag_s: float = 0.25
     duration_s: float | None = None
+    hold_at_start: bool = True
 
     def __post_init__(self) -> None:
         if not isinstance(self.mode, ClockMode):
@@ -106,6 +114,7 @@ class SimClock:
         self._released = True
         self._consecutive_timeouts = 0
         self._frames_enabled = True
+        self._hold_disabled = False
         self.stats: dict[str, int] = {"lockstep_frames": 0, "lockstep_releases": 0,
                                       "lockstep_timeouts": 0, "lockstep_freerun_entries": 0,
                                       "pacing_overruns": 0}
@@ -132,7 +141,7 @@ class SimClock:
             return 1.0
         if mode is ClockMode.SPEEDUP:
             return self.config.speedup
-        if mode is ClockMode.LOCKSTEP and not self.locked:
+        if mode is ClockMode.LOCKSTEP and not self.locked and not self.holding:
             return self.config.speedup
         return None
 
@@ -178,6 +187,18 @@ class SimClock:
         return d is not None and sim_s >= d - 1e-9
 
     # -- lockstep ------------------------------------------------------------------------------
+    @property
+    def holding(self) -> bool:
+        """Lockstep holds the world at its start time: no setpoint has arrived yet (and
+        ``hold_at_start``). The server must not advance simulation time."""
+        return (self.config.mode is ClockMode.LOCKSTEP and self.config.hold_at_start
+                and not self._hold_disabled and not self._stream_begun)
+
+    def disable_hold(self) -> None:
+        """Pace instead of holding before the stream (a link that delivers on simulation time,
+        the fault injector, could never deliver the start frame while the world is held)."""
+        self._hold_disabled = True
+
     @property
     def locked(self) -> bool:
         """Lockstep is waiting for setpoints (stream begun, not free-running, frames on)."""

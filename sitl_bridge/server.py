@@ -98,6 +98,8 @@ RX_POLL_MAX = 256
 """Datagrams decoded and handled per poll at most."""
 RX_POLL_BUDGET_S = 0.002
 """Wall time one poll may spend decoding and handling (and never past the wait's deadline)."""
+HOLD_MIN_INTERVAL_S = 0.01
+"""Lockstep's hold at the start re-sends a stream at most every 10 ms of wall time."""
 
 
 @dataclass(frozen=True)
@@ -233,6 +235,8 @@ class SitlServer:
         self._host = _ServerLinkHost(self)
         self._frames_deferred = False
         self._inbox: deque[tuple[Link, bytes]] = deque()
+        self._hold_due: dict[tuple[str, str], float] | None = None
+        self._sim_time_links = False
         self._health = HealthReporter(config.health_period_s, self._steps * self._step_us)
 
     def vehicle_view(self) -> VehicleView:
@@ -286,6 +290,12 @@ class SitlServer:
         for link in self._unique_links():
             self._decoders[id(link)] = FrameDecoder(self.counters, cfg.sysid, cfg.compid)
         self._frames_deferred = bool(getattr(self.links["autopilot"], "defers_frames", False))
+        self._sim_time_links = any(getattr(link, "defers_frames", False)
+                                   for link in self._unique_links())
+        if self._sim_time_links:
+            disable = getattr(self.clock, "disable_hold", None)
+            if disable is not None:
+                disable()  # a link delivering on simulation time needs the world to move
         self.clock_frames_check()
         if self._signing_key is not None:
             self._apply_signing()
@@ -423,11 +433,22 @@ class SitlServer:
         if frame is not None and not self._frames_deferred:
             self.clock.begin_frame(frame)
         # (a link that defers frames begins them itself, through LinkHost.frame_delivered)
+        if self.clock.holding:
+            self._hold_turn(now_us)
+            if self.clock.holding or self._stop.is_set():
+                return  # the world stays at its start time
+            self._hold_due = None
+            self._dirty = True  # the start instant's control runs (and is recorded) once, now
         if self.clock.waiting:
             self._wait(self.clock.frame_deadline(), lockstep=True)
             if self.clock.waiting and not self._stop.is_set():
                 self.clock.on_timeout(self.time_s)
-        self._poll_inputs()
+        if not self.clock.locked or self._sim_time_links:
+            # locked, inputs are handled in the frame waits only (up to the answering
+            # setpoint): what the peer sends after a frame's setpoint acts at the next frame's
+            # instant, whatever the wall-clock timing of its arrival. A link that delivers on
+            # simulation time (faults) is read at every instant it stops the world at.
+            self._poll_inputs()
         if self._dirty or now_us >= self._next_ctrl_us:
             self._control(now_us)
         next_us = self._next_event_us(now_us)
@@ -458,7 +479,49 @@ class SitlServer:
         nxt = min(c for c in cands)
         return max(nxt, now_us + self._step_us)
 
-    def _control(self, now_us: int) -> None:
+    def _hold_turn(self, now_us: int) -> None:
+        """One turn of lockstep's hold at the start (:attr:`SimClock.holding`): re-send the
+        start instant's telemetry of every enabled stream at its nominal interval scaled by
+        ``speedup`` on the wall clock (at most every :data:`HOLD_MIN_INTERVAL_S`), run the
+        autopilot's update if a command arrived (not recorded: the record's first sample is
+        taken once, when the hold ends), and read inputs until the next re-send or the first
+        setpoint, which ends the hold (the inputs after it wait for the first frame)."""
+        ap, ship = self.ap, self.ship
+        if ap is None or ship is None:
+            return
+        now = self._wall()
+        speed = max(self.clock.config.speedup, 1e-9)
+        table = self._hold_due if self._hold_due is not None else {}
+        first = self._hold_due is None
+        due_ap: set[str] = set()
+        due_ship: set[str] = set()
+        live: set[tuple[str, str]] = set()
+        for tag, sysm, due in (("ap", ap, due_ap), ("ship", ship, due_ship)):
+            for st in sysm.streams.values():
+                if st.interval_us is None or st.next_due_us <= now_us:
+                    continue  # off, or not yet sent at this instant (send_due sends it)
+                key = (tag, st.name)
+                live.add(key)
+                iv = max(st.interval_us * 1e-6 / speed, HOLD_MIN_INTERVAL_S)
+                t_due = table.get(key)
+                if t_due is None or first:
+                    table[key] = now + iv  # the instant's message has just gone out
+                elif t_due <= now:
+                    due.add(st.name)
+                    table[key] = max(t_due + iv, now)
+        for key in list(table):
+            if key not in live:
+                del table[key]
+        self._hold_due = table
+        if due_ap or due_ship:
+            self.telemetry.send_streams(due_ap, due_ship, now_us, advance=False)
+            self.counters.add("lockstep_hold_resends")
+        if self._dirty:
+            self._control(now_us, record=False)
+        deadline = min(table.values()) if table else now + HOLD_MIN_INTERVAL_S
+        self._wait(max(deadline, now), lockstep=True, until=lambda: not self.clock.holding)
+
+    def _control(self, now_us: int, record: bool = True) -> None:
         view = self.vehicle_view()
         demand = self.persona.update(now_us * 1e-6, view)
         self.plant.apply(demand, self.persona.armed)
@@ -469,14 +532,20 @@ class SitlServer:
                 self.home_ned_m = np.array(view.pos_ned_m, dtype=float)
         for severity, text in self.persona.pop_status_texts():
             self.telemetry.send_statustext(severity, text)
-        if self.recorder is not None:
+        if self.recorder is not None and record:
             self.recorder.sample(now_us * 1e-6, self)
         self._dirty = False
         while self._next_ctrl_us <= now_us:
             self._next_ctrl_us += self._ctrl_us
 
-    def _wait(self, deadline_wall_s: float, lockstep: bool) -> None:
-        """Read inputs until ``deadline_wall_s`` (or, in lockstep, until released)."""
+    def _wait(self, deadline_wall_s: float, lockstep: bool,
+              until: Callable[[], bool] | None = None) -> None:
+        """Read inputs until ``deadline_wall_s`` (or, in lockstep, until released: ``until()``,
+        by default the clock no longer waits). In lockstep the inputs after the one that
+        releases are left for the next wait."""
+        done: Callable[[], bool] | None = None
+        if lockstep:
+            done = until if until is not None else (lambda: not self.clock.waiting)
         links = self._unique_links()
         maybe = [lk.fileno() for lk in links]
         pollable = all(f is not None for f in maybe)  # a link without a socket is polled at 1 kHz
@@ -484,8 +553,8 @@ class SitlServer:
         if self._wake_r is not None:
             fds.append(self._wake_r.fileno())
         while not self._stop.is_set():
-            self._poll_inputs(None if lockstep else deadline_wall_s)
-            if lockstep and not self.clock.waiting:
+            self._poll_inputs(None if lockstep else deadline_wall_s, stop=done)
+            if done is not None and done():
                 return
             now = self._wall()
             for link in links:
@@ -542,12 +611,15 @@ class SitlServer:
         for link in self._unique_links():
             link.service(now)
 
-    def _poll_inputs(self, deadline_wall_s: float | None = None) -> None:
+    def _poll_inputs(self, deadline_wall_s: float | None = None,
+                     stop: Callable[[], bool] | None = None) -> None:
         """Read what the links have (at most :data:`RX_READ_BATCH` each) into the inbox, then
         decode and handle from it for at most :data:`RX_POLL_MAX` datagrams and
         :data:`RX_POLL_BUDGET_S` of wall time (and not past ``deadline_wall_s``): a flood
         delays inputs, it cannot delay telemetry. At least one datagram is handled per call;
-        when the inbox is full the oldest datagram is dropped (``rx_shed``)."""
+        when the inbox is full the oldest datagram is dropped (``rx_shed``). ``stop()`` true
+        after a datagram (lockstep: the frame's setpoint has released the world) leaves the
+        rest in the inbox."""
         inbox = self._inbox
         c = self.counters
         for link in self._unique_links():
@@ -566,6 +638,8 @@ class SitlServer:
             link, data = inbox.popleft()
             self.handle_datagram(data, link)
             n += 1
+            if stop is not None and stop():
+                break
             if self._wall() >= end:
                 break
 

@@ -47,22 +47,38 @@ class Telemetry:
     def send_due(self, now_us: int) -> int | None:
         """Send every stream due at ``now_us``; return the LPN frame time (ms) if one went out."""
         s = self.server
-        frame: int | None = None
         ap, ship = s.ap, s.ship
         if ap is None or ship is None:
             return None
         ap_due = {st.name for st in ap.due(now_us)}
         ship_due = {st.name for st in ship.due(now_us)}
+        return self.send_streams(ap_due, ship_due, now_us, advance=True)
+
+    def send_streams(self, ap_names: set[str], ship_names: set[str], now_us: int,
+                     advance: bool = False) -> int | None:
+        """Send the named streams of the autopilot and the ship in the schedule's order (the
+        ship's HEARTBEAT and deck ODOMETRY just before ATTITUDE_QUATERNION and
+        LOCAL_POSITION_NED); with ``advance`` schedule their next instants. Without it this is a
+        repetition of the instant ``now_us`` (lockstep's hold at the start re-sends the start
+        instant's telemetry this way; the deck noise is drawn once per physics step, so a
+        repetition sends the same values). Returns the LPN frame time (ms) if one went out."""
+        s = self.server
+        ap, ship = s.ap, s.ship
+        if ap is None or ship is None:
+            return None
+        frame: int | None = None
         for name in STREAM_ORDER:
             if name == "ATTITUDE_QUATERNION":
                 # the ship's messages go before the vehicle's frame (deck ODOMETRY, ATT_Q, LPN)
                 for sname in ("HEARTBEAT", "ODOMETRY"):
-                    if sname in ship_due:
+                    if sname in ship_names:
                         self.send_ship_stream(sname)
-                        self.advance(ship.streams[sname], now_us)
-            if name in ap_due:
+                        if advance:
+                            self.advance(ship.streams[sname], now_us)
+            if name in ap_names:
                 self.send_stream(name, now_us)
-                self.advance(ap.streams[name], now_us)
+                if advance:
+                    self.advance(ap.streams[name], now_us)
                 if name == "LOCAL_POSITION_NED":
                     frame = now_us // 1000
         return frame

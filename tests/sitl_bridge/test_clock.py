@@ -51,9 +51,32 @@ def test_a_late_paced_clock_reanchors_instead_of_bursting():
     assert clock.wall_deadline(0.1) == pytest.approx(101.1)
 
 
-def test_lockstep_paces_until_a_setpoint_stream_begins():
+def test_lockstep_holds_the_world_until_the_first_setpoint():
     clock, _ = make(ClockMode.LOCKSTEP)
-    assert not clock.locked
+    assert clock.holding and not clock.locked and not clock.waiting
+    assert clock.wall_deadline(0.0) is None  # not paced: the server does not advance at all
+    clock.begin_frame(0)
+    assert not clock.waiting                  # the start frame is not awaited
+    clock.on_setpoint(0, 0.0)                 # the stream begins: the hold ends, locked
+    assert not clock.holding and clock.locked and not clock.waiting
+    clock.begin_frame(20)
+    assert clock.waiting
+
+
+def test_only_lockstep_holds():
+    for mode in (ClockMode.REALTIME, ClockMode.SPEEDUP, ClockMode.SELFSTEP):
+        clock, _ = make(mode)
+        assert not clock.holding
+    clock, _ = make(ClockMode.LOCKSTEP)
+    clock.set_frames_enabled(False)  # a stream without frames (pacing) also ends the hold
+    assert clock.holding
+    clock.on_setpoint(0, 0.0)
+    assert not clock.holding and not clock.locked and clock.wall_deadline(1.0) is not None
+
+
+def test_lockstep_paces_until_a_setpoint_stream_begins_without_the_hold():
+    clock, _ = make(ClockMode.LOCKSTEP, hold_at_start=False)
+    assert not clock.locked and not clock.holding
     assert clock.wall_deadline(1.0) == pytest.approx(101.0)
     clock.begin_frame(1000)
     assert not clock.waiting
