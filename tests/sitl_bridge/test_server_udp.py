@@ -10,82 +10,29 @@ from __future__ import annotations
 import contextlib
 import math
 import struct
+import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from companion.constants import GRAVITY_M_S2
-from companion.frames import quat_from_euler, tilt_cosine
+from companion.frames import quat_from_euler
 from companion.mav import connect, mavlink2
 from companion.params import load_vehicle
 from sitl_bridge.clock import ClockConfig, ClockMode, SimClock
-from sitl_bridge.personas import AutopilotType, DemandKind, VehicleView
-from sitl_bridge.server import DeckSample, ServerConfig, SitlServer
+from sitl_bridge.personas import AutopilotType
+from sitl_bridge.server import ServerConfig, SitlServer
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # --import-mode=importlib: the fakes beside us
+from server_fakes import PointMassPlant, frame  # noqa: E402
 
 M = mavlink2
 VEH = load_vehicle()
 PX4_LOITER = (4 << 16) | (3 << 24)
 PX4_LAND = (4 << 16) | (6 << 24)
 PX4_OFFBOARD = 6 << 16
-
-
-class PointMassPlant:
-    """A vertical point mass under the persona's demand: enough to exercise the protocol."""
-
-    physics_dt_s = 0.001
-
-    def __init__(self, airborne: bool = True) -> None:
-        self.steps = 0
-        self.pos = np.array([1.0, 1.0, -10.0 if airborne else 0.0])
-        self.vel = np.zeros(3)
-        self.q = np.array([1.0, 0.0, 0.0, 0.0])
-        self.thrust_n = VEH.weight_n if airborne else 0.0
-        self.demand = None
-
-    @property
-    def time_s(self) -> float:
-        return self.steps * self.physics_dt_s
-
-    def vehicle_view(self) -> VehicleView:
-        return VehicleView(self.pos.copy(), self.vel.copy(), self.q.copy(), np.zeros(3),
-                           self.thrust_n / VEH.max_thrust_n)
-
-    def deck_sample(self) -> DeckSample:
-        t = self.time_s
-        return DeckSample(np.array([0.0, 0.0, 0.3 * math.sin(t)]), np.array([0.0, 0.0, 0.3 * math.cos(t)]),
-                          np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3))
-
-    def apply(self, demand, armed: bool) -> None:
-        self.demand = demand
-        m, k = VEH.mass_kg, demand.kind
-        if k in (DemandKind.DISARMED, DemandKind.IDLE):
-            thrust = 0.0
-        elif k is DemandKind.ATTITUDE_THRUST:
-            self.q = np.array(demand.q_sp_ned_to_frd)
-            thrust = demand.thrust_n
-        elif k is DemandKind.ATTITUDE_CLIMB:
-            self.q = np.array(demand.q_sp_ned_to_frd)
-            thrust = m * (GRAVITY_M_S2 + 3.0 * (demand.climb_rate_m_s + self.vel[2]))
-        elif k is DemandKind.HOLD:
-            thrust = m * (GRAVITY_M_S2 + 2.0 * (self.pos[2] - demand.hold_pos_ned_m[2]) + 3.0 * self.vel[2])
-        else:  # LAND
-            thrust = m * (GRAVITY_M_S2 + 3.0 * (self.vel[2] - demand.descent_speed_m_s))
-        self.thrust_n = float(min(max(thrust, 0.0), VEH.max_thrust_n))
-
-    def step(self, n: int) -> None:
-        dt = self.physics_dt_s
-        for _ in range(n):
-            az = GRAVITY_M_S2 - self.thrust_n * float(tilt_cosine(self.q)) / VEH.mass_kg
-            self.vel[2] += az * dt
-            self.pos[2] += self.vel[2] * dt
-            if self.pos[2] >= 0.0:
-                self.pos[2], self.vel[2] = 0.0, min(self.vel[2], 0.0)
-        self.steps += n
-
-    def attitude_target(self):
-        return self.q, np.zeros(3), self.thrust_n / VEH.max_thrust_n
 
 
 class Companion:
@@ -389,16 +336,6 @@ def test_px4_integer_params_are_bytewise():
     assert srv.persona.params["COM_OBL_RC_ACT"] == 5
 
 
-def _frame(msg_id: int, payload: bytes, sysid=1, compid=191, crc_ok=True) -> bytes:
-    header = struct.pack("<BBBBBBBHB", 0xFD, len(payload), 0, 0, 0, sysid, compid,
-                         msg_id & 0xFFFF, msg_id >> 16)
-    crc = M.x25crc(header[1:] + payload)
-    extra = M.mavlink_map[msg_id].crc_extra if msg_id in M.mavlink_map else 0
-    crc.accumulate(bytes([extra]))
-    value = crc.crc if crc_ok else crc.crc ^ 0xFFFF
-    return header + payload + struct.pack("<H", value)
-
-
 def test_garbage_unknown_nan_and_foreign_setpoints_are_counted_and_survived():
     with running(mode=ClockMode.SPEEDUP, speedup=2.0) as (srv, comp, _):
         comp.expect("HEARTBEAT", from_ap)
@@ -408,8 +345,8 @@ def test_garbage_unknown_nan_and_foreign_setpoints_are_counted_and_survived():
             sock.sendto(rng.integers(0, 256, rng.integers(1, 300)).astype(np.uint8).tobytes(), addr)
         good = comp.conn.mav.heartbeat_encode(18, 8, 0, 0, 4).pack(comp.conn.mav)
         sock.sendto(good[: len(good) // 2], addr)                               # truncated
-        sock.sendto(_frame(0, good[10:-2], crc_ok=False), addr)                   # bad CRC
-        sock.sendto(_frame(0xABCD1, b"\x01\x02\x03"), addr)                       # unknown id
+        sock.sendto(frame(0, good[10:-2], crc_ok=False), addr)                   # bad CRC
+        sock.sendto(frame(0xABCD1, b"\x01\x02\x03"), addr)                       # unknown id
         v1 = comp.conn.mav.heartbeat_encode(18, 8, 0, 0, 4).pack(comp.conn.mav, force_mavlink1=True)
         sock.sendto(v1, addr)                                                     # MAVLink 1
         nan_q = (math.nan, 0.0, 0.0, 0.0)
