@@ -25,9 +25,7 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -42,7 +40,11 @@ from companion.profile import PAPER_PROFILE_PATH
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
-BIN = Path(sys.executable).parent
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # --import-mode=importlib: helpers beside us
+from procs import exe as _exe  # noqa: E402
+from procs import free_udp_port as _free_udp_port  # noqa: E402
+from procs import kill as _kill  # noqa: E402
+
 RUN_TIMEOUT_S = 240.0
 KEY = bytes(range(7, 39))
 TRACK_S = 20.0
@@ -52,14 +54,6 @@ STRIKE_SPEED_M_S = 2.0
 """The deck-operations limit of the simulator's contact model (``deck_strike`` at or above)."""
 
 
-def _exe(name: str) -> list[str]:
-    path = BIN / name
-    if path.exists():
-        return [str(path)]
-    found = shutil.which(name)
-    if found:
-        return [found]
-    pytest.skip(f"{name} is not installed")
 
 
 def _need_fault_options() -> None:
@@ -69,21 +63,8 @@ def _need_fault_options() -> None:
             pytest.skip(f"sitl-bridge has no {opt} yet")
 
 
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
-def _kill(proc: subprocess.Popen | None) -> None:
-    if proc is None or proc.poll() is not None:
-        return
-    try:
-        proc.send_signal(signal.SIGTERM)
-        proc.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait(timeout=10)
 
 
 def _profile(tmp: Path, **over: object) -> Path:

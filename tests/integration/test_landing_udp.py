@@ -18,9 +18,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
-import signal
-import socket
 import subprocess
 import sys
 import time
@@ -35,35 +32,18 @@ from companion.logs import read_ticks
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
-BIN = Path(sys.executable).parent
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # --import-mode=importlib: helpers beside us
+from procs import exe as _exe  # noqa: E402
+from procs import free_udp_port as _free_udp_port  # noqa: E402
+from procs import kill as _kill  # noqa: E402
+
 LANDING_TIMEOUT_S = 600.0  # wall; a lockstep landing takes ~10 s on an idle machine
 
 
-def _exe(name: str) -> list[str]:
-    path = BIN / name
-    if path.exists():
-        return [str(path)]
-    found = shutil.which(name)
-    if found:
-        return [found]
-    pytest.skip(f"{name} is not installed")
 
 
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
-def _kill(proc: subprocess.Popen | None) -> None:
-    if proc is None or proc.poll() is not None:
-        return
-    try:
-        proc.send_signal(signal.SIGTERM)
-        proc.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait(timeout=10)
 
 
 def _land(persona: str, tmp: Path, seed: int) -> dict:
