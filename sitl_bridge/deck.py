@@ -68,6 +68,7 @@ from scipy import linalg, signal
 from sitl_bridge.sea import (
     SeaModelError,
     SeaState,
+    _finite,
     band_moment,
     default_band_rad_s,
     pm_cumulative_m2,
@@ -95,15 +96,7 @@ def _check_batch(batch: Any) -> int | None:
 
 
 def _check_time(name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise SeaModelError(
-            f"{name}={value!r} is not a number: expected a finite time in s"
-        ) from None
-    if not math.isfinite(v):
-        raise SeaModelError(f"{name}={v} s is out of range: expected a finite time in s")
-    return v
+    return _finite(name, value, "s", kind="time")
 
 
 def _check_dt(dt_s: Any) -> float:
@@ -120,15 +113,7 @@ def _check_steps(n_steps: Any) -> int:
 
 
 def _check_offset(deck_offset_m: Any) -> float:
-    try:
-        off = float(deck_offset_m)
-    except (TypeError, ValueError):
-        raise SeaModelError(
-            f"deck_offset_m={deck_offset_m!r} is not a number: expected a finite height in m"
-        ) from None
-    if not math.isfinite(off):
-        raise SeaModelError(f"deck_offset_m={off} m is out of range: expected a finite height in m")
-    return off
+    return _finite("deck_offset_m", deck_offset_m, "m", kind="height")
 
 
 class DeckHeave:

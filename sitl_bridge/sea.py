@@ -101,15 +101,16 @@ class SeaModelError(ShipLandingError, ValueError):
     """Bad input to the sea, deck or bound models: the message names the value and its range."""
 
 
-def _finite(name: str, value: Any, unit: str) -> float:
+def _finite(name: str, value: Any, unit: str, kind: str = "value") -> float:
+    """``value`` as a finite float; else a one-line :class:`SeaModelError` that names it."""
     try:
         v = float(value)
     except (TypeError, ValueError):
         raise SeaModelError(
-            f"{name}={value!r} is not a number: expected a finite value in {unit}"
+            f"{name}={value!r} is not a number: expected a finite {kind} in {unit}"
         ) from None
     if not math.isfinite(v):
-        raise SeaModelError(f"{name}={v} is out of range: expected a finite value in {unit}")
+        raise SeaModelError(f"{name}={v} is out of range: expected a finite {kind} in {unit}")
     return v
 
 
