@@ -70,6 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seconds to wait for the autopilot's first HEARTBEAT [10]")
     p.add_argument("--max-time", metavar="S", type=float, default=None,
                    help="stop (safe setpoint, hold mode) after this many wall seconds")
+    p.add_argument("--time-source", choices=("wall", "telemetry"), default="wall",
+                   help="clock of the set-up and engage decisions: wall (a real autopilot) or telemetry "
+                        "(a lockstep simulator: every decision at a frame, so a seeded run repeats exactly) [wall]")
     p.add_argument("-v", "--verbose", action="count", default=0, help="more console output (-v info, -vv debug)")
     p.add_argument("--version", action="version", version=f"companion {__version__}")
     return p
@@ -240,7 +243,8 @@ def main(argv: list[str] | None = None) -> int:
     identity = {"files": loaded["files"], "autopilot_url": args.autopilot, "ship_url": args.ship or args.autopilot,
                 "signing": loaded["key"] is not None, "version": __version__, "altitude_law": args.controller}
     daemon = Daemon(DaemonConfig(profile, loaded["vehicle"], loaded["gains"], link_timeout_s=args.link_timeout,
-                                 forced_kind=loaded["kind"], controller=args.controller, identity=identity),
+                                 forced_kind=loaded["kind"], controller=args.controller, identity=identity,
+                                 time_source=args.time_source),
                     link, logs)
 
     def on_signal(signum: int, _frame: Any) -> None:

@@ -71,6 +71,15 @@ log = logging.getLogger(__name__)
 FORCE_DISARM_MAGIC = 21196
 
 
+TIME_SOURCES = ("wall", "telemetry")
+"""Values of :attr:`DaemonConfig.time_source` (``companion --time-source``)."""
+
+WALL_GUARD_FACTOR = 10.0
+"""With ``time_source: telemetry`` a wait of d seconds also ends after d times this factor of
+wall time (a simulator that stands still must not hold the daemon forever); lockstep runs
+faster than real time, so the guard never decides a seeded run."""
+
+
 class ExitCode(IntEnum):
     """Exit status of ``companion`` (documented in ``companion --help``)."""
 
@@ -99,6 +108,17 @@ class DaemonConfig:
     law of the gain file, ``pid`` the PID baseline tuned at the gain file's ``u_max``."""
     identity: dict[str, Any] = field(default_factory=dict)
     """Extra items for ``run.json`` (files and their hashes, options)."""
+    time_source: str = "wall"
+    """What the daemon's decisions wait on (:data:`TIME_SOURCES`). ``wall``: a real autopilot;
+    the set-up and engage waits run on the faster of the wall and the telemetry clock, and the
+    set-up task advances at every loop pass. ``telemetry``: a lockstep simulator; every decision
+    is taken at a frame (a LOCAL_POSITION_NED tick), before that frame's setpoint, and the waits
+    run on the telemetry clock, so a seeded landing is the same however the CPUs are loaded
+    (the wall clock stays a guard: :data:`WALL_GUARD_FACTOR`, and the link-loss rules)."""
+
+    def __post_init__(self) -> None:
+        if self.time_source not in TIME_SOURCES:
+            raise ValueError(f"time_source {self.time_source!r}: expected one of {', '.join(TIME_SOURCES)}")
 
 
 @dataclass
@@ -127,6 +147,8 @@ class Daemon:
         self.stop_reason = ""
         self._stop_requested = False
         self._last_eval_wall = -math.inf
+        self._frame_driven = config.time_source == "telemetry"
+        self._first_hb_tel: float | None = None
         self._times = _PhaseTimes()
         self._start_wall: float | None = None
         self._first_hb_wall: float | None = None
@@ -249,7 +271,13 @@ class Daemon:
                 self._on_first_heartbeat()
         now = self.clock()
         self.link.service(now)
-        self._step_task()
+        if not self._frame_driven or self._world_held:
+            self._step_task()  # frame-driven: the task advances in the tick (before the setpoint)
+        if (self._world_held and self.setup_done and not ticked and self.link.position is not None
+                and self.link.attitude is not None):
+            # the set-up has finished in the held world: answer its t = 0 frame now (the frame's
+            # repetitions are stale to the link, and the world waits for this first setpoint)
+            self._tick(self.link.position)
         self._health(now)
         # without a tick, only the wall-clock rules (link loss, deadlines) can fire: evaluate them
         # every 50 ms, not on every datagram (the frame's LOCAL_POSITION_NED may be on its way)
@@ -279,13 +307,25 @@ class Daemon:
                 self.engage_error = f"internal error: {exc}"
             self._task = None
 
+    @property
+    def _world_held(self) -> bool:
+        """Frame-driven, before the first setpoint: a lockstep simulator holds its world at t = 0
+        (every answer takes effect at t = 0), and the set-up runs there to its end."""
+        return self._frame_driven and self._last_setpoint is None
+
     def _elapsed(self, wall0: float, tel0: float) -> float:
         """Time since (wall0, tel0): the larger of the wall and the telemetry clock's, so that the
         task's waits (mode and arming shown in HEARTBEAT, retry back-off, idle before the disarm)
         run on the vehicle's time when a lockstep simulation runs faster than the wall clock, and
-        on the wall clock when the telemetry stands still."""
+        on the wall clock when the telemetry stands still. ``time_source: telemetry``: the
+        telemetry clock's, the wall clock only as the guard (:data:`WALL_GUARD_FACTOR`)."""
         wall = self.clock() - wall0
-        return max(wall, self.link.telemetry_s - tel0) if self.link.position else wall
+        if not self.link.position:
+            return wall
+        tel = self.link.telemetry_s - tel0
+        if self._frame_driven:
+            return max(tel, wall / WALL_GUARD_FACTOR)
+        return max(wall, tel)
 
     def _wait_tx(self, tx) -> Task:  # noqa: ANN001
         while not tx.done:
@@ -437,6 +477,7 @@ class Daemon:
 
     def _on_first_heartbeat(self) -> None:
         self._first_hb_wall = self.clock()
+        self._first_hb_tel = self.link.telemetry_s
         hb = self.link.heartbeat
         log.info("autopilot HEARTBEAT: autopilot %s type %s", hb.autopilot if hb else "?", hb.mav_type if hb else "?")
         if self._task is None and not self.setup_done and self.phase is Phase.WAIT_LINK:
@@ -468,6 +509,11 @@ class Daemon:
         self.proc.update_deck_mean(t, np.asarray(d.pos_ned_m, dtype=float), self._deck_ok())
 
     def _tick(self, pos: PositionSample) -> None:
+        if self._world_held and not self.setup_done and not self.setup_error:
+            # the held world re-sends its t = 0 frame: no tick (nor its log row) before the
+            # set-up is done, so that the first setpoint, which releases the world, comes after it
+            self._step_task()
+            return
         t = pos.time_s
         self._gap_s = 0.0 if self._t_prev is None else max(t - self._t_prev, 0.0)
         dt = min(self._gap_s, self.profile.max_tick_dt_s)
@@ -486,6 +532,11 @@ class Daemon:
             self._update_deck_mean(t)
         att = self.link.attitude
         valid = att is not None and self.link.attitude_age_s() <= self.profile.attitude_timeout_s
+        if self._frame_driven:
+            # decisions at the frame, before its setpoint: what the task sends now is handled at
+            # this frame's instant, and its answers arrive before the next frame
+            self.link.send_deferred()
+            self._step_task()
         cmd: Command | None = None
         meas: Measurement | None = None
         live = np.zeros(1, dtype=bool)
@@ -525,6 +576,8 @@ class Daemon:
             return False
         q, r, thrust, mask = self._last_setpoint
         self.link.send_setpoint(pos.time_boot_ms, q, r, thrust, mask)
+        if self._frame_driven:
+            self.link.defer_replies = True  # the world runs: answers act at frames from now on
         if self.phase is Phase.STREAM and self._stream_t0 is None:
             self._stream_t0 = pos.time_s
         if cmd is not None:
@@ -572,7 +625,7 @@ class Daemon:
             heartbeat_seen=hb is not None,
             setup_done=self.setup_done,
             setup_error=self.setup_error,
-            setup_elapsed_s=(now - self._first_hb_wall) if self._first_hb_wall is not None else 0.0,
+            setup_elapsed_s=self._setup_elapsed(now),
             telemetry_fresh=self.link.position is not None and att_ok,
             deck_age_s=self.link.deck_age_s(),
             invalid_s=pi["invalid_s"],
@@ -595,6 +648,17 @@ class Daemon:
             link_back_s=(t - self._link_back_tel_s) if self._link_back_tel_s is not None else -math.inf,
             lost_wall_s=(now - self._lost_wall_s) if self._lost_wall_s is not None else 0.0,
         )
+
+    def _setup_elapsed(self, now: float) -> float:
+        """Time since the first HEARTBEAT (the set-up deadline's clock: wall, or with
+        ``time_source: telemetry`` the telemetry clock with the wall clock as the guard)."""
+        if self._first_hb_wall is None:
+            return 0.0
+        wall = now - self._first_hb_wall
+        if not self._frame_driven or self._world_held:
+            return wall
+        tel = self.link.telemetry_s - (self._first_hb_tel or 0.0)
+        return max(tel, wall / WALL_GUARD_FACTOR)
 
     def _link_ok(self, now: float) -> bool:
         """A message from the autopilot within ``heartbeat_timeout_s`` (wall); while the companion

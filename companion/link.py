@@ -620,6 +620,12 @@ class CompanionLink:
         self._next_heartbeat_s: float | None = None
         self._telemetry_s: float = 0.0
         self._packer = self._make_packer()
+        self.defer_replies = False
+        """Frame-driven (a lockstep simulator): what the link would send on its own when an answer
+        arrives (the next queued command, a PARAM_SET repeated after a wrong read-back) waits for
+        :meth:`send_deferred`, which the daemon calls at each frame before its setpoint; sent at
+        once, it would act at a frame that depends on how the datagrams batched."""
+        self._deferred: list[Callable[[], None]] = []
 
     # -- transports ----------------------------------------------------------------------------
 
@@ -894,8 +900,22 @@ class CompanionLink:
             nxt = queue.pop(0)
             if not nxt.done:
                 self._commands[command] = nxt
-                self._send_command(nxt, self.clock())
+                self._send_or_defer(lambda tx=nxt: None if tx.done else self._send_command(tx, self.clock()), nxt)
                 return
+
+    def _send_or_defer(self, send: Callable[[], None], tx: CommandTransaction | ParamTransaction) -> None:
+        if not self.defer_replies:
+            send()
+            return
+        tx.deadline_s = math.inf  # not due for a retry before it has been sent
+        self._deferred.append(send)
+
+    def send_deferred(self) -> int:
+        """Send what :attr:`defer_replies` held back, in order; returns how many."""
+        todo, self._deferred = self._deferred, []
+        for send in todo:
+            send()
+        return len(todo)
 
     def _send_command(self, tx: CommandTransaction, now: float) -> None:
         tx.attempts += 1
@@ -992,7 +1012,7 @@ class CompanionLink:
             tx.state, tx.error = TxState.FAILED, f"{name} reads back {value:g}, expected {tx.value:g}"
             log.warning("PARAM_SET %s failed: %s", name, tx.error)
         else:
-            self._send_param(tx, self.clock())
+            self._send_or_defer(lambda: None if tx.done else self._send_param(tx, self.clock()), tx)
 
     def service(self, now: float | None = None) -> None:
         """Heartbeat at its period; resend or time out pending commands and parameters."""

@@ -50,6 +50,10 @@ from typing import Any
 log = logging.getLogger(__name__)
 
 PROG = "ship-landing"
+LOCKSTEP_TIMEOUT_S = 2.0
+"""The simulator's longest wait for a frame's setpoint (wall seconds; sitl-bridge's default is
+0.2 s). A companion that is only slow (shared CPUs) then never makes the world step without its
+setpoint; one that is gone costs 3 such waits before the world runs on by itself."""
 SEA_CHOICES = ("paper", "0", "1", "2", "3", "4", "5", "6", "7", "8")
 
 
@@ -191,12 +195,18 @@ def run(args: argparse.Namespace) -> int:
            "--url", f"udpout:127.0.0.1:{port}", "--autopilot-type", args.autopilot_type, "--seed", str(args.seed),
            "--sea-state", args.sea_state, "--deck", args.deck, "--duration", f"{sim_s:g}",
            "--record", str(out / lm.RUN_RECORD_DIR), "--log-level", "info" if args.verbose > 1 else "warning"]
+    if not args.realtime:
+        # a frame's setpoint may be late when the CPUs are shared: a timeout would step the world
+        # without it and the run would no longer repeat (LOCKSTEP_TIMEOUT_S)
+        sim += ["--lockstep-timeout", f"{LOCKSTEP_TIMEOUT_S:g}"]
     if args.wind_kt is not None:
         sim += ["--wind-kt", f"{args.wind_kt:g}"]
     comp = [sys.executable, "-m", "companion", "--autopilot", f"udpin:127.0.0.1:{port}", "--gains", str(gains_path),
             "--autopilot-type", args.autopilot_type, "--controller", args.controller,
             "--log", str(out / lm.RUN_COMPANION_DIR),
             "--link-timeout", "30", "--max-time", f"{args.timeout:g}", "-v"]
+    if not args.realtime:
+        comp += ["--time-source", "telemetry"]  # every decision at a frame: a seeded run repeats
     if args.hold:
         comp += ["--profile", str(hold_profile(out / "profile_hold.yaml", args.hold_time))]
     scenario = {"sea_state": args.sea_state, "wind_kt": args.wind_kt, "seed": args.seed, "autopilot": args.autopilot_type,

@@ -256,3 +256,71 @@ def test_controller_option_selects_the_pid_baseline_and_keeps_it_on_reconfigure(
     assert isinstance(d.controller, PIDLandingController) and d.thrust_map.hover_thrust == 0.4
     ie = Daemon(dataclasses.replace(cfg, controller="ie"), link, None, clock=clock)
     assert type(ie.controller).__name__ == "LandingController"
+
+
+def _loaded_run(time_source: str, seed: int, seconds: float = 8.0):
+    """A landing's first seconds with the wall clock decoupled from the frames, as on a loaded
+    machine: between two frames the loop passes 1-4 times and the wall clock advances 0.1-1.8
+    frame periods in all. Returns the transitions and, for every command or parameter message the
+    daemon sent once its setpoints flow, whether it went out inside a tick before that tick's
+    setpoint (before the first setpoint a lockstep simulator holds its world at t = 0, and the
+    set-up runs there at every loop pass)."""
+    rng = np.random.default_rng(seed)
+    world = FakeWorld(WorldConfig(kind="px4"))
+    wall = [100.0]
+    clock = lambda: wall[0]  # noqa: E731
+    link = CompanionLink(Transport(world.companion_conn), None, LinkConfig(), clock=clock)
+    prof = dataclasses.replace(load_profile(), **SHORT)
+    d = Daemon(DaemonConfig(prof, load_vehicle(), paper_gains(), time_source=time_source), link, None, clock=clock)
+    d._start_wall = clock()
+    sends: list[tuple[str, bool]] = []
+    state = {"in_tick": False, "sp_sent": False, "streaming": False}
+    send, tick, send_sp = link._send, d._tick, link.send_setpoint  # noqa: SLF001
+
+    def spy_send(msg, ship_too=False):  # noqa: ANN001
+        if state["streaming"] and msg.get_type() in ("COMMAND_LONG", "PARAM_REQUEST_READ", "PARAM_SET"):
+            sends.append((msg.get_type(), state["in_tick"] and not state["sp_sent"]))
+        send(msg, ship_too)
+
+    def spy_tick(pos):  # noqa: ANN001
+        state.update(in_tick=True, sp_sent=False)
+        try:
+            tick(pos)
+        finally:
+            state["in_tick"] = False
+
+    def spy_sp(*a, **k):  # noqa: ANN002, ANN003
+        state["sp_sent"] = state["streaming"] = True
+        send_sp(*a, **k)
+
+    link._send, d._tick, link.send_setpoint = spy_send, spy_tick, spy_sp  # noqa: SLF001
+    dt = 1.0 / world.cfg.rate_hz
+    while world.t < seconds and not d.phase.terminal:
+        world.send_frame()
+        passes = int(rng.integers(1, 5))
+        for share in rng.dirichlet(np.ones(passes)):
+            d.step(wait_s=0.0)
+            world.receive()
+            wall[0] += share * dt * rng.uniform(0.1, 1.8)
+        if world.sp_times:  # as a lockstep simulator: held at t = 0 until the first setpoint
+            world.step(dt)
+    return d.transitions, sends
+
+
+def test_frame_driven_daemon_decides_at_frames_whatever_the_wall_clock():
+    """time_source telemetry (lockstep): the set-up and engage requests go out only inside a tick,
+    before its setpoint, and the landing's transitions are the same frame by frame for two
+    different wall-clock histories."""
+    tr_a, sends_a = _loaded_run("telemetry", seed=1)
+    tr_b, sends_b = _loaded_run("telemetry", seed=2)
+    assert [p for _, _, p, _ in tr_a][:4] == ["STREAM", "ENGAGE", "CLIMB", "TRACK"]
+    assert len(sends_a) >= 1 and all(ok for _, ok in sends_a + sends_b)  # DO_SET_MODE (the fake starts armed)
+    assert tr_a == tr_b and [k for k, _ in sends_a] == [k for k, _ in sends_b]
+    # the default (a real autopilot): the requests also go out between ticks
+    _, sends_w = _loaded_run("wall", seed=1)
+    assert not all(ok for _, ok in sends_w)
+
+
+def test_unknown_time_source_is_refused():
+    with pytest.raises(ValueError, match="time_source 'gps'"):
+        DaemonConfig(load_profile(), load_vehicle(), paper_gains(), time_source="gps")

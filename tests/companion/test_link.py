@@ -159,6 +159,27 @@ def test_same_command_id_is_queued_until_the_first_is_acked():
     assert link.counters["acks_unmatched"] == 1
 
 
+def test_frame_driven_link_holds_the_queued_command_until_the_frame():
+    """defer_replies (lockstep): the command queued behind an answer goes out at send_deferred(),
+    not when the answer arrives; it is not retried before it has been sent."""
+    link, peer, clock = fake_link(command_timeout_s=0.5)
+    link.defer_replies = True
+    a = link.set_message_interval(32, 50.0)
+    b = link.set_message_interval(31, 50.0)
+    peer_messages(peer)
+    peer.mav.command_ack_send(511, 0)
+    link.poll()
+    assert a.ok and not b.done
+    clock.t = 5.0
+    link.service()  # far past the timeout: nothing sent yet, so nothing to retry
+    assert not [m for m in peer_messages(peer) if m.get_type() == "COMMAND_LONG"]
+    assert b.attempts == 0 and not b.done
+    assert link.send_deferred() == 1
+    (m,) = [m for m in peer_messages(peer) if m.get_type() == "COMMAND_LONG"]
+    assert m.param1 == 31.0 and b.attempts == 1
+    assert link.send_deferred() == 0
+
+
 # --- parameters -----------------------------------------------------------------------------
 
 

@@ -1,11 +1,13 @@
 """A seeded landing over UDP in lockstep is deterministic (issue 5, item 6).
 
 ``ship-landing --seed 3`` (PX4 persona, sitl-bridge and companion as separate processes on UDP
-loopback, lockstep) is run twice: the touchdown time and impulse, every metric, and the
-companion's tick log (apart from its wall-clock latency column) must be identical. The rule
-that makes it so (``docs/world.md``, "Clock"): the world is held at t = 0 until the first
-setpoint, then advances one frame per answering setpoint, and every input acts at the instant
-of the frame it arrives for.
+loopback, lockstep) is run twice, the second time with both CPUs contended by busy processes:
+the touchdown time and impulse, every metric, and the companion's tick log (apart from its
+wall-clock latency column) must be identical. The rules that make it so (``docs/world.md``,
+"Clock"; ``docs/architecture.md``): the world is held at t = 0 until the first setpoint, then
+advances one frame per answering setpoint, and every input acts at the instant of the frame it
+arrives for; the companion (``--time-source telemetry``) takes every decision at a frame,
+before that frame's setpoint, and waits on the telemetry clock.
 """
 
 from __future__ import annotations
@@ -37,32 +39,31 @@ def _landing(out: Path) -> tuple[dict, list[dict[str, str]]]:
     return metrics, ticks
 
 
-COMPANION_RACE = ("companion/daemon.py step(): the engage/setup task advances one generator step per loop "
-                  "iteration and WAIT_LINK/STREAM rules are also evaluated every 50 ms of wall time, so a phase "
-                  "change can land one frame earlier or later depending on how datagrams batch in a poll")
+def _busy(n: int) -> list[subprocess.Popen]:
+    """``n`` processes that spin on the CPUs (the second run is made under load)."""
+    return [subprocess.Popen([sys.executable, "-c", "import time\nend = time.monotonic() + 120\n"
+                              "while time.monotonic() < end: pass"]) for _ in range(n)]
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="known gap: the companion's set-up task steps once per loop pass and its engage waits "
-    "use the faster of the wall and telemetry clocks, so under CPU load the offboard switch can "
-    "land some frames later (seen in CI: touchdown 78.985 s vs 78.843 s); a lockstep timeout "
-    "under load breaks determinism too",
-)
 def test_a_seeded_lockstep_landing_over_udp_is_deterministic(tmp_path):
     a, ticks_a = _landing(tmp_path / "a")
-    b, ticks_b = _landing(tmp_path / "b")
+    hogs = _busy(2)
+    try:
+        b, ticks_b = _landing(tmp_path / "b")  # the same seed with both cores contended
+    finally:
+        for h in hogs:
+            h.kill()
+            h.wait(timeout=10)
     ma, mb = a["metrics"], b["metrics"]
     assert ma["touched_down"] and mb["touched_down"]
     # the simulator's side: held at t = 0 until the first setpoint, then one frame per setpoint,
-    # inputs acting at their frame's instant; tracking starts at the same simulated time
+    # inputs acting at their frame's instant; the companion's (--time-source telemetry): every
+    # decision at a frame, before its setpoint
     assert ma["touchdown_time_s"] == mb["touchdown_time_s"]
     assert ma["touchdown_time_from_track_s"] == mb["touchdown_time_from_track_s"]
-    assert ma["touchdown_impulse_n_s"] == pytest.approx(mb["touchdown_impulse_n_s"], rel=1e-3)
+    assert ma["touchdown_impulse_n_s"] == mb["touchdown_impulse_n_s"]
     assert a["exit_codes"] == b["exit_codes"] and a["exit"] == b["exit"]
     assert len(ticks_a) == len(ticks_b) > 1000
     first = next((i for i, (x, y) in enumerate(zip(ticks_a, ticks_b, strict=True)) if x != y), None)
-    if ma != mb or first is not None:
-        # bit-identical runs also need the companion to act on frames only (see COMPANION_RACE)
-        pytest.xfail(f"not bit-identical (first differing tick {first}): {COMPANION_RACE}")
-    assert ma["touchdown_impulse_n_s"] == mb["touchdown_impulse_n_s"]
+    assert first is None, f"tick {first} differs: {ticks_a[first]} vs {ticks_b[first]}"
+    assert ma == mb
