@@ -98,6 +98,11 @@ class AutopilotProfile:
     """The float parameter (s) for which the autopilot flies the last setpoint after the stream
     stops, before its own failsafe: set by the daemon to the profile's
     ``autopilot_setpoint_timeout_s`` (``docs/safety.md``)."""
+    return_failsafe_params: tuple[tuple[str, float], ...] = ()
+    """(name, value) set and verified at setup when the profile's ``offboard_loss_action`` is
+    ``return``: the autopilot's own answer to a lost companion climbs clear of the deck and
+    waits there, instead of landing blind on a heaving deck (``docs/safety.md``). Empty: the
+    stack has no such setting (ArduPilot levels at zero climb rate after GUID_TIMEOUT)."""
 
     def is_offboard(self, custom_mode: int) -> bool:
         """True if HEARTBEAT.custom_mode shows the companion's mode (OFFBOARD / GUIDED[_NOGPS])."""
@@ -130,6 +135,10 @@ PX4_PROFILE = AutopilotProfile(
     stream_before_engage=True,
     type_mask=TYPE_MASK_USE_BODY_RATES,
     setpoint_timeout_param="COM_OF_LOSS_T",
+    # offboard loss -> Return at once (no 5 s hold low over the deck), climb to RTL_RETURN_ALT
+    # even next to home (cone off), then loiter at RTL_DESCEND_ALT for ever (no auto-landing)
+    return_failsafe_params=(("COM_OBL_RC_ACT", 3.0), ("COM_FAIL_ACT_T", 0.0), ("RTL_CONE_ANG", 0.0),
+                            ("RTL_LAND_DELAY", -1.0)),
 )
 
 ARDUPILOT_PROFILE = AutopilotProfile(

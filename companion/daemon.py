@@ -157,6 +157,7 @@ class Daemon:
         self.setup_done = False
         self.setup_error = ""
         self.setpoint_timeout: dict[str, Any] = {}
+        self.offboard_loss: dict[str, Any] = {}
         self.engage_error = ""
         self.disarm_error = ""
         self.ap_profile: AutopilotProfile | None = None
@@ -372,8 +373,30 @@ class Daemon:
                     return
             log.info("%s = %d verified", name, want)
         yield from self._set_setpoint_timeout(ap)
+        yield from self._set_offboard_loss_action(ap)
         self.setup_done = True
+        if self.logs is not None:  # at once: a companion killed later still leaves what it set up
+            self.logs.record_run(setpoint_timeout=self.setpoint_timeout, offboard_loss=self.offboard_loss)
         self.link.send_statustext("companion: setup done", MAV_SEVERITY_INFO)
+
+    def _ensure_param(self, name: str, want: float) -> Generator[None, None, dict[str, Any]]:
+        """Read ``name``; if it is not ``want``, set it and verify the read-back. Returns the
+        record for ``run.json``: ``{"param", "value", "state"}`` (not fatal: a refusal is logged)."""
+        rtx = self.link.read_param(name)
+        yield from self._wait_tx(rtx)
+        if not rtx.ok or rtx.result is None:
+            log.warning("%s not read (%s): the autopilot keeps its own value", name, rtx.error)
+            return {"param": name, "value": None, "state": f"not read: {rtx.error}"}
+        have = rtx.result
+        if math.isclose(have, want, rel_tol=1e-6, abs_tol=1e-6):
+            return {"param": name, "value": have, "state": "verified"}
+        stx = self.link.set_param(name, want, rtx.result_type or 9)
+        yield from self._wait_tx(stx)
+        if stx.ok:
+            log.info("%s = %g set and verified (was %g)", name, want, have)
+            return {"param": name, "value": want, "state": "set and verified"}
+        log.warning("%s not set to %g (%s): the autopilot keeps %g", name, want, stx.error, have)
+        return {"param": name, "value": have, "state": f"not set: {stx.error}"}
 
     def _set_setpoint_timeout(self, ap: AutopilotProfile) -> Task:
         """Set and verify the autopilot's setpoint timeout (PX4 COM_OF_LOSS_T, ArduPilot
@@ -384,24 +407,27 @@ class Daemon:
         if not name or want <= 0.0:
             self.setpoint_timeout = {"param": name, "value": None, "state": "left to the autopilot"}
             return
-        rtx = self.link.read_param(name)
-        yield from self._wait_tx(rtx)
-        if not rtx.ok or rtx.result is None:
-            self.setpoint_timeout = {"param": name, "value": None, "state": f"not read: {rtx.error}"}
-            log.warning("%s not read (%s): the autopilot keeps its own setpoint timeout", name, rtx.error)
+        self.setpoint_timeout = yield from self._ensure_param(name, want)
+
+    def _set_offboard_loss_action(self, ap: AutopilotProfile) -> Task:
+        """``offboard_loss_action: return``: set and verify the stack's return failsafe
+        (:attr:`companion.autopilot.AutopilotProfile.return_failsafe_params`), so that a companion
+        that dies or loses its link leaves the vehicle climbing clear of the deck. Not fatal;
+        recorded in ``run.json`` (``offboard_loss``) and warned about when not in place."""
+        if self.profile.offboard_loss_action != "return":
+            self.offboard_loss = {"action": "left to the autopilot", "params": []}
             return
-        have = rtx.result
-        if math.isclose(have, want, rel_tol=1e-6, abs_tol=1e-6):
-            self.setpoint_timeout = {"param": name, "value": have, "state": "verified"}
+        if not ap.return_failsafe_params:
+            self.offboard_loss = {"action": "none on this stack (levels at zero climb rate)", "params": []}
             return
-        stx = self.link.set_param(name, want, rtx.result_type or 9)
-        yield from self._wait_tx(stx)
-        if stx.ok:
-            self.setpoint_timeout = {"param": name, "value": want, "state": "set and verified"}
-            log.info("%s = %g s set and verified (was %s)", name, want, have)
-        else:
-            self.setpoint_timeout = {"param": name, "value": have, "state": f"not set: {stx.error}"}
-            log.warning("%s not set to %g s (%s): the autopilot keeps %g s", name, want, stx.error, have)
+        records = []
+        for name, want in ap.return_failsafe_params:
+            records.append((yield from self._ensure_param(name, want)))
+        ok = all(r["state"] in ("verified", "set and verified") for r in records)
+        self.offboard_loss = {"action": "return" if ok else "return (incomplete)", "params": records}
+        if not ok:
+            log.warning("the offboard-loss failsafe is not fully in place: %s",
+                        "; ".join(f"{r['param']} {r['state']}" for r in records if "verified" not in r["state"]))
 
     def _engage_task(self) -> Task:
         ap = self.ap_profile
@@ -888,7 +914,7 @@ class Daemon:
             hover_source=self.thrust_map.hover_source, controller=self.controller.counters.as_dict(),
             link=self.link.health(), attraction_time_s=self._attraction_s, rx_bad=self.link.rx_bad(),
             rejections=self.link.rejections(), link_losses=self.link_losses, resumes=self.resumes,
-            setpoint_timeout=self.setpoint_timeout,
+            setpoint_timeout=self.setpoint_timeout, offboard_loss=self.offboard_loss,
             health_reports=self.health_reports)
 
     def setup_state(self) -> str:

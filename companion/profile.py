@@ -95,7 +95,9 @@ class LandingProfile:
     ship_system_id: int = param("-", ge=1, le=255, doc="the ship deck reference's system id")
 
     # --- faults and health (docs/safety.md; defaults so that older profile files still load) ---
-    autopilot_setpoint_timeout_s: float = param("s", default=1.0, ge=0.0, le=5.0, doc="set at setup: how long the autopilot flies the last setpoint once the stream stops (PX4 COM_OF_LOSS_T, ArduPilot GUID_TIMEOUT; 0: leave the autopilot's value)")
+    autopilot_setpoint_timeout_s: float = param("s", default=0.5, ge=0.0, le=5.0, doc="set at setup: how long the autopilot flies the last setpoint once the stream stops (PX4 COM_OF_LOSS_T, ArduPilot GUID_TIMEOUT; 0: leave the autopilot's value)")
+    offboard_loss_action: str = param("-", default="return", choices=("return", "leave"),
+                                      doc="set at setup: what the autopilot does when the companion's setpoints stop (a killed companion, a lost link): return (PX4: Return at once, climb to RTL_RETURN_ALT, loiter, never land by itself) or leave (the autopilot's own settings; PX4's default holds 5 s low over the deck, then lands blind)")
     on_link_loss: str = param("-", default="resume", choices=("resume", "hold"),
                               doc="after an autopilot-link outage: resume (re-engage, climb, track, land) or hold (leave the vehicle in the autopilot's hold mode)")
     link_gap_s: float = param("s", default=0.5, gt=0.0, doc="telemetry-clock gap between two LOCAL_POSITION_NED that counts as an autopilot-link outage")

@@ -221,6 +221,8 @@ class Dispatcher:
             return persona.command_arm(p[0], p[1], now, s.vehicle_view()), None
         if command == M.MAV_CMD_NAV_LAND:
             return persona.command_land(now, s.vehicle_view()), None
+        if command == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            return persona.command_return(now, s.vehicle_view()), None
         if command == M.MAV_CMD_SET_MESSAGE_INTERVAL:
             return self.set_message_interval(s.ap, p[0], p[1]), None
         if command == M.MAV_CMD_GET_MESSAGE_INTERVAL:

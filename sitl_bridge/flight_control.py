@@ -523,15 +523,18 @@ class OuterLoops:
         return InnerSetpoint(q, np.zeros((self.batch, 3)), t, np.zeros(self.batch, dtype=bool))
 
     def hold_setpoint(self, pos_ned_m: ArrayLike, vel_ned_m_s: ArrayLike, target_pos_ned_m: ArrayLike,
-                      yaw_rad: ArrayLike, dt_s: float) -> InnerSetpoint:
-        """Position and altitude hold at ``target_pos_ned_m`` (B, 3) with heading ``yaw_rad`` (B,).
+                      yaw_rad: ArrayLike, dt_s: float,
+                      target_vel_ned_m_s: ArrayLike = (0.0, 0.0, 0.0)) -> InnerSetpoint:
+        """Position and altitude hold at ``target_pos_ned_m`` (B, 3) with heading ``yaw_rad`` (B,),
+        the target moving at ``target_vel_ned_m_s`` (B, 3) (a trajectory; zero for a hold).
 
-        ``vel_sp = K_pos (target - pos)`` (speed-limited), ``a = K_vel (vel_sp - vel) + I``."""
+        ``vel_sp = K_pos (target - pos) + v_target`` (speed-limited), ``a = K_vel (vel_sp - vel) + I``."""
         dt = self._dt(dt_s)
         pos, vel = self._b3(pos_ned_m, "pos_ned_m"), self._b3(vel_ned_m_s, "vel_ned_m_s")
         tgt = self._b3(target_pos_ned_m, "target_pos_ned_m")
+        tgt_vel = self._b3(target_vel_ned_m_s, "target_vel_ned_m_s")
         yaw = self._b1(yaw_rad, "yaw_rad")
-        vel_sp = self._limit_velocity(np.array(self.gains.pos_p_1_s) * (tgt - pos))
+        vel_sp = self._limit_velocity(np.array(self.gains.pos_p_1_s) * (tgt - pos) + tgt_vel)
         return self._to_setpoint(self._velocity_loop(vel_sp, vel, dt), yaw)
 
     def land_setpoint(self, pos_ned_m: ArrayLike, vel_ned_m_s: ArrayLike, hold_pos_ned_m: ArrayLike,

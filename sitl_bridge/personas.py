@@ -113,9 +113,11 @@ class AutopilotType(enum.Enum):
 class Behaviour(enum.Enum):
     """What the firmware's controllers do in a mode, independent of the stack's numbering."""
 
-    HOLD = "hold"            # hold position and altitude (PX4 AUTO.LOITER, ArduPilot LOITER)
+    HOLD = "hold"            # hold position and altitude (PX4 AUTO.LOITER, ArduPilot LOITER;
+                             # PX4 AUTO.RTL before its landing: a moving hold target)
     EXTERNAL = "external"    # obey the companion's attitude setpoints (OFFBOARD, GUIDED(_NOGPS))
-    LAND = "land"            # descend at the land speed holding horizontal position
+    LAND = "land"            # descend at the land speed holding horizontal position (AUTO.LAND,
+                             # LAND, the last phase of AUTO.RTL)
 
 
 class DemandKind(enum.Enum):
@@ -136,7 +138,8 @@ class Demand:
     ``q_sp_ned_to_frd`` (w, x, y, z), ``body_rate_ff_frd_rad_s`` feed-forward, ``thrust_n`` total
     thrust (N) for ATTITUDE_THRUST, ``angle_boost`` (the world divides the thrust by the tilt
     cosine), ``climb_rate_m_s`` (up positive) for ATTITUDE_CLIMB, ``hold_pos_ned_m`` and
-    ``yaw_rad`` for HOLD and LAND, ``descent_speed_m_s`` (positive down) for LAND.
+    ``yaw_rad`` for HOLD and LAND, ``hold_vel_ned_m_s`` the HOLD target's own velocity (the
+    velocity feed-forward of a moving target: PX4's trajectory setpoint in AUTO.RTL), ``descent_speed_m_s`` (positive down) for LAND.
     """
 
     kind: DemandKind
@@ -146,6 +149,7 @@ class Demand:
     angle_boost: bool = False
     climb_rate_m_s: float = 0.0
     hold_pos_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    hold_vel_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
     yaw_rad: float = 0.0
     descent_speed_m_s: float = 0.0
 
@@ -295,6 +299,7 @@ class Px4Mode(enum.Enum):
     """PX4 modes modelled, as (main mode, sub mode) of px4_custom_mode.h."""
 
     AUTO_LOITER = (4, 3)
+    AUTO_RTL = (4, 5)
     AUTO_LAND = (4, 6)
     OFFBOARD = (6, 0)
 
@@ -306,7 +311,18 @@ class Px4Mode(enum.Enum):
 
     @property
     def label(self) -> str:
-        return {"AUTO_LOITER": "AUTO.LOITER", "AUTO_LAND": "AUTO.LAND"}.get(self.name, self.name)
+        return {"AUTO_LOITER": "AUTO.LOITER", "AUTO_LAND": "AUTO.LAND",
+                "AUTO_RTL": "AUTO.RTL"}.get(self.name, self.name)
+
+
+class RtlPhase(enum.Enum):
+    """The phases of the PX4 persona's Return (navigator ``RtlDirect::RTLState`` in brackets)."""
+
+    CLIMB = "climb"        # climb above the entry point to the return altitude (CLIMBING)
+    RETURN = "return"      # fly at the return altitude to above home (MOVE_TO_LOITER)
+    DESCEND = "descend"    # descend to the loiter altitude above home (LOITER_DOWN)
+    LOITER = "loiter"      # hold RTL_LAND_DELAY there, -1: for ever (LOITER_HOLD)
+    LAND = "land"          # land at home at MPC_LAND_SPEED (LAND)
 
 
 class ArduCopterMode(enum.IntEnum):
@@ -344,7 +360,10 @@ class Persona:
         self.last_setpoint: AttitudeSetpoint | None = None
         self.last_setpoint_s = -math.inf
         self._hold_pos = np.zeros(3)
+        self._hold_vel = np.zeros(3)  # the hold target's velocity (a trajectory's feed-forward)
         self._hold_yaw = 0.0
+        self.home_ned_m = np.zeros(3)
+        """Home: where the vehicle was last armed (at the start: the start position)."""
         self._armed_at_s = -math.inf
         self._landed_since_s: float | None = None
         self._land_candidate_since_s: float | None = None
@@ -358,7 +377,10 @@ class Persona:
         raise NotImplementedError
 
     def start(self, airborne: bool, view: VehicleView, now_s: float = 0.0) -> None:
-        """Initial state: airborne armed hovering in the hold mode, or landed disarmed."""
+        """Initial state: airborne armed hovering in the hold mode, or landed disarmed.
+
+        Home is the start position (an airborne start counts as armed there)."""
+        self.home_ned_m = np.array(view.pos_ned_m, dtype=float)
         self._enter_hold(view, now_s, announce=False)
         self.armed = bool(airborne)
         self.landed = not airborne
@@ -446,6 +468,10 @@ class Persona:
         self._enter_land(view, now_s)
         return MAV_RESULT_ACCEPTED
 
+    def command_return(self, now_s: float, view: VehicleView) -> int:
+        """MAV_CMD_NAV_RETURN_TO_LAUNCH: UNSUPPORTED unless the persona models a return mode."""
+        return MAV_RESULT_UNSUPPORTED
+
     def command_arm(self, arm: float, force: float, now_s: float, view: VehicleView) -> int:
         """MAV_CMD_COMPONENT_ARM_DISARM: param1 1 arm / 0 disarm, param2 21196 forces.
 
@@ -484,6 +510,7 @@ class Persona:
         self._took_off_since_arming = not self.landed
         self._landed_since_s = now_s if self.landed else None
         self._hold_pos = np.array(view.pos_ned_m, dtype=float)
+        self.home_ned_m = np.array(view.pos_ned_m, dtype=float)
         self._say(MAV_SEVERITY_INFO, "Armed")
         self._count("armed")
 
@@ -539,11 +566,13 @@ class Persona:
 
     def _enter_hold(self, view: VehicleView, now_s: float, announce: bool = True) -> None:
         self._hold_pos = np.array(view.pos_ned_m, dtype=float)
+        self._hold_vel = np.zeros(3)
         self._hold_yaw = float(yaw_of(view.q_ned_to_frd))
         self._set_mode_hold(announce)
 
     def _enter_land(self, view: VehicleView, now_s: float) -> None:
         self._hold_pos = np.array(view.pos_ned_m, dtype=float)
+        self._hold_vel = np.zeros(3)
         self._hold_yaw = float(yaw_of(view.q_ned_to_frd))
         self._set_mode_land()
 
@@ -557,7 +586,8 @@ class Persona:
         if self.landed:
             return Demand(DemandKind.IDLE, q_sp_ned_to_frd=_level(self._hold_yaw))
         return Demand(DemandKind.HOLD, q_sp_ned_to_frd=_level(self._hold_yaw),
-                      hold_pos_ned_m=_vec3(self._hold_pos), yaw_rad=self._hold_yaw)
+                      hold_pos_ned_m=_vec3(self._hold_pos), yaw_rad=self._hold_yaw,
+                      hold_vel_ned_m_s=_vec3(self._hold_vel))
 
     def _land_demand(self, view: VehicleView, speed_m_s: float) -> Demand:
         if self.landed:
@@ -597,8 +627,33 @@ class Px4Persona(Persona):
       obeyed only in OFFBOARD and armed. Attitude mode: ``body_yaw_rate`` is a yaw feed-forward
       (roll/pitch rates unused); with ATTITUDE_IGNORE the rates are tracked (rate mode).
     * Offboard loss (OFFBOARD, armed, no keep-alive for COM_OF_LOSS_T): failsafe. It holds
-      (AUTO.LOITER) for COM_FAIL_ACT_T then runs COM_OBL_RC_ACT: 0-4 land (the sim has no RC
-      and no return path, PX4's fallback), 5 hold, 6-7 disarm.
+      (AUTO.LOITER) for COM_FAIL_ACT_T (0: no hold, the action at once) then runs
+      COM_OBL_RC_ACT: 3 Return (AUTO.RTL), 0-2 and 4 land (the RC-dependent actions: the sim
+      has no RC, PX4's fallback), 5 hold, 6-7 disarm.
+    * Return, AUTO.RTL (main 4, sub 5; navigator ``RtlDirect``, RTL_TYPE 0, simplified), entered
+      by COM_OBL_RC_ACT 3, DO_SET_MODE / SET_MODE or MAV_CMD_NAV_RETURN_TO_LAUNCH. Home ``H`` is
+      where the vehicle was armed (an airborne start: the start position). At entry, with
+      heights ``h = -z``, ``d`` the horizontal distance to home, ``h_0`` the current height:
+
+      - return height (``RTL::calculate_return_alt_from_cone_half_angle``): RTL_CONE_ANG = 0:
+        ``h_r = max(h_0, h_H + RTL_RETURN_ALT)``; RTL_CONE_ANG > 0 (PX4's default 45): within
+        NAV_ACC_RAD of home ``h_r = max(h_0, h_H + 2 d)`` (**no climb near home**), else
+        ``h_r = max(h_0, h_H + 2 NAV_ACC_RAD, min(h_H + RTL_RETURN_ALT, h_H + d / tan(cone)))``,
+        the cone term only for ``d <= RTL_MIN_DIST``;
+      - loiter height ``h_l = min(h_H + RTL_DESCEND_ALT, h_r)``.
+
+      Phases (:class:`RtlPhase`), each flown as a HOLD demand whose target (PX4's trajectory
+      setpoint) moves every control period ``dt`` by at most ``v dt`` toward the phase's end
+      point: (a) climb over the entry point to ``h_r`` at MPC_Z_V_AUTO_UP; (b) fly at ``h_r`` to
+      above home at MPC_XY_CRUISE (straight line); (c) descend to ``h_l`` at MPC_Z_V_AUTO_DN;
+      (d) loiter RTL_LAND_DELAY s (-1: for ever, never lands), then (e) land at home at
+      MPC_LAND_SPEED (the LAND demand, landed_state LANDING). A phase ends when its target has
+      reached the end point and the vehicle is within NAV_MC_ALT_RAD of it vertically and
+      NAV_ACC_RAD horizontally (PX4's waypoint acceptance). Simplifications: heading held (no
+      yaw to the waypoint), no terrain / geofence / rally points, RTL_LAND_DELAY 0 still
+      descends to ``h_l`` first (PX4 lands straight from ``h_r``, with its land-speed profile),
+      the trajectory is not jerk-limited (its velocity is fed forward to the position loop,
+      ``Demand.hold_vel_ned_m_s``, as PX4's trajectory setpoint is). A landed vehicle in AUTO.RTL idles (PX4: "don't go into RTL if landed").
     * Land detector (MulticopterLandDetector, simplified): landed after LNDMC_TRIG_TIME of
       low thrust (below ``MPC_THR_MIN + LNDMC_LOW_T_THR (MPC_THR_HOVER - MPC_THR_MIN)``),
       ``|vz| < LNDMC_Z_VEL_MAX`` and ``|v_xy| < LNDMC_XY_VEL_MAX``; airborne again after 0.3 s
@@ -618,6 +673,13 @@ class Px4Persona(Persona):
         self._last_keepalive_s = -math.inf
         self._failsafe_since_s: float | None = None
         self._failsafe_action_done = False
+        self.rtl_phase: RtlPhase | None = None
+        """The Return's phase in AUTO.RTL, None in any other mode."""
+        self._rtl_target = np.zeros(3)
+        self._rtl_target_s = 0.0
+        self._rtl_z = 0.0          # return height h_r as NED z
+        self._rtl_loiter_z = 0.0   # loiter height h_l as NED z
+        self._rtl_loiter_since_s = 0.0
 
     def _make_params(self) -> ParamStore:
         hover = self.vehicle.hover_thrust_norm
@@ -627,7 +689,7 @@ class Px4Persona(Persona):
             ParamSpec("MPC_THR_MIN", 0.12, r, 0.05, 1.0, "minimum collective thrust in auto modes"),
             ParamSpec("MPC_LAND_SPEED", 0.7, r, 0.6, 2.0, "landing descent speed, m/s"),
             ParamSpec("COM_OF_LOSS_T", 1.0, r, 0.0, 60.0, "offboard loss timeout, s"),
-            ParamSpec("COM_OBL_RC_ACT", 0, i, 0, 7, "offboard loss action: 0-4 land after hold (no RC), 5 hold, 6-7 disarm"),
+            ParamSpec("COM_OBL_RC_ACT", 0, i, 0, 7, "offboard loss action: 3 return (AUTO.RTL), 0-2 and 4 land (no RC), 5 hold, 6-7 disarm"),
             ParamSpec("COM_FAIL_ACT_T", 5.0, r, 0.0, 25.0, "hold before the failsafe action, s"),
             ParamSpec("COM_DISARM_LAND", 2.0, r, -1.0, 20.0, "disarm after landing, s (-1 off)"),
             ParamSpec("COM_DISARM_PRFLT", 10.0, r, -1.0, 20.0, "disarm if no takeoff after arming, s (-1 off)"),
@@ -635,12 +697,24 @@ class Px4Persona(Persona):
             ParamSpec("LNDMC_XY_VEL_MAX", 1.5, r, 0.1, 10.0, "land detector horizontal speed limit, m/s"),
             ParamSpec("LNDMC_TRIG_TIME", 1.0, r, 0.1, 10.0, "land detector trigger time, s"),
             ParamSpec("LNDMC_LOW_T_THR", 0.3, r, 0.1, 0.9, "low-thrust share between MPC_THR_MIN and hover"),
+            ParamSpec("RTL_RETURN_ALT", 60.0, r, 0.0, 150.0, "return height above home, m"),
+            ParamSpec("RTL_DESCEND_ALT", 30.0, r, 0.0, 100.0, "loiter height above home before landing, m"),
+            ParamSpec("RTL_LAND_DELAY", 0.0, r, -1.0, 300.0, "loiter before landing in return, s (-1: never land)"),
+            ParamSpec("RTL_CONE_ANG", 45, i, 0, 90, "return altitude cone half-angle, deg (0: always RTL_RETURN_ALT)"),
+            ParamSpec("RTL_MIN_DIST", 10.0, r, 0.5, 100.0, "radius around home where the cone applies, m"),
+            ParamSpec("NAV_ACC_RAD", 10.0, r, 0.05, 200.0, "horizontal acceptance radius of a waypoint, m"),
+            ParamSpec("NAV_MC_ALT_RAD", 0.8, r, 0.05, 5.0, "vertical acceptance radius of a waypoint, m"),
+            ParamSpec("MPC_Z_V_AUTO_UP", 3.0, r, 0.5, 8.0, "climb speed in auto modes, m/s"),
+            ParamSpec("MPC_Z_V_AUTO_DN", 1.5, r, 0.5, 4.0, "descent speed in auto modes, m/s"),
+            ParamSpec("MPC_XY_CRUISE", 5.0, r, 1.0, 20.0, "horizontal speed in auto modes, m/s"),
             ParamSpec("MAV_SYS_ID", self.sysid, i, self.sysid, self.sysid, "system id (read-only here)"),
         ], bytewise=True)
 
     # -- modes ---------------------------------------------------------------------------------
     @property
     def behaviour(self) -> Behaviour:
+        if self.mode is Px4Mode.AUTO_RTL:
+            return Behaviour.LAND if self.rtl_phase is RtlPhase.LAND else Behaviour.HOLD
         return {Px4Mode.AUTO_LOITER: Behaviour.HOLD, Px4Mode.AUTO_LAND: Behaviour.LAND,
                 Px4Mode.OFFBOARD: Behaviour.EXTERNAL}[self.mode]
 
@@ -660,6 +734,8 @@ class Px4Persona(Persona):
         if mode is not self.mode and announce:
             self._say(MAV_SEVERITY_INFO, f"Mode: {mode.label}")
         self.mode = mode
+        if mode is not Px4Mode.AUTO_RTL:
+            self.rtl_phase = None
 
     def _set_mode_hold(self, announce: bool) -> None:
         self._set_mode(Px4Mode.AUTO_LOITER, announce)
@@ -692,6 +768,9 @@ class Px4Persona(Persona):
         elif mode is Px4Mode.AUTO_LAND:
             if self.mode is not Px4Mode.AUTO_LAND:
                 self._enter_land(view, now_s)
+        elif mode is Px4Mode.AUTO_RTL:
+            if self.mode is not Px4Mode.AUTO_RTL:
+                self._enter_rtl(view, now_s)
         return MAV_RESULT_ACCEPTED
 
     @staticmethod
@@ -700,9 +779,17 @@ class Px4Persona(Persona):
             return Px4Mode.OFFBOARD
         if main == 4 and sub == 3:
             return Px4Mode.AUTO_LOITER
+        if main == 4 and sub == 5:
+            return Px4Mode.AUTO_RTL
         if main == 4 and sub == 6:
             return Px4Mode.AUTO_LAND
         return None
+
+    def command_return(self, now_s: float, view: VehicleView) -> int:
+        """MAV_CMD_NAV_RETURN_TO_LAUNCH: AUTO.RTL (armed only, as MAV_CMD_NAV_LAND)."""
+        if not self.armed:
+            return MAV_RESULT_TEMPORARILY_REJECTED
+        return self._request_mode(Px4Mode.AUTO_RTL, now_s, view)
 
     def command_set_mode(self, base_mode: float, custom_main: float, custom_sub: float,
                          now_s: float, view: VehicleView) -> int:
@@ -762,9 +849,12 @@ class Px4Persona(Persona):
             self.in_failsafe = True
             self._failsafe_since_s = now_s
             self._failsafe_action_done = False
-            self._say(MAV_SEVERITY_CRITICAL, "Failsafe: offboard signal lost, holding")
+            hold_first = self.params["COM_FAIL_ACT_T"] > 0.0
+            self._say(MAV_SEVERITY_CRITICAL,
+                      "Failsafe: offboard signal lost" + (", holding" if hold_first else ""))
             self._count("offboard_lost")
-            self._enter_hold(view, now_s)
+            # COM_FAIL_ACT_T = 0: the action follows in this same period, no hold announced
+            self._enter_hold(view, now_s, announce=hold_first)
         if self.in_failsafe and not self._failsafe_action_done and self._failsafe_since_s is not None:
             if now_s - self._failsafe_since_s >= self.params["COM_FAIL_ACT_T"]:
                 self._failsafe_action_done = True
@@ -774,9 +864,100 @@ class Px4Persona(Persona):
                 elif action in (6, 7):
                     self._say(MAV_SEVERITY_CRITICAL, "Failsafe: disarming")
                     self._disarm(now_s, "failsafe")
+                elif action == 3:
+                    self._say(MAV_SEVERITY_WARNING, "Failsafe: returning")
+                    self._count("failsafe_return")
+                    self._enter_rtl(view, now_s)
                 else:
                     self._say(MAV_SEVERITY_WARNING, "Failsafe: landing")
                     self._enter_land(view, now_s)
+
+    # -- Return (AUTO.RTL) ---------------------------------------------------------------------
+    def return_height_m(self, view: VehicleView) -> float:
+        """PX4's return height ``h_r`` above the NED origin for the vehicle at ``view`` (class
+        docstring; ``RTL::calculate_return_alt_from_cone_half_angle`` / RTL_CONE_ANG = 0)."""
+        home_h = -float(self.home_ned_m[2])
+        h_now = -float(view.pos_ned_m[2])
+        ret = home_h + self.params["RTL_RETURN_ALT"]
+        cone_deg = self.params["RTL_CONE_ANG"]
+        if cone_deg > 0:
+            d = math.hypot(float(view.pos_ned_m[0] - self.home_ned_m[0]),
+                           float(view.pos_ned_m[1] - self.home_ned_m[1]))
+            acc = self.params["NAV_ACC_RAD"]
+            if d <= acc:
+                ret = home_h + 2.0 * d
+            else:
+                if d <= self.params["RTL_MIN_DIST"]:
+                    cone = math.radians(min(max(cone_deg, 1.0), 89.0))
+                    ret = min(home_h + d / math.tan(cone), ret)
+                ret = max(ret, home_h + 2.0 * acc)
+        return max(ret, h_now)
+
+    def _enter_rtl(self, view: VehicleView, now_s: float) -> None:
+        """Enter AUTO.RTL: fix ``h_r`` and ``h_l`` and start the climb over the current point."""
+        self._hold_yaw = float(yaw_of(view.q_ned_to_frd))
+        self._rtl_target = np.array(view.pos_ned_m, dtype=float)
+        self._hold_pos = self._rtl_target.copy()
+        self._rtl_target_s = now_s
+        h_r = self.return_height_m(view)
+        home_h = -float(self.home_ned_m[2])
+        self._rtl_z = -h_r
+        self._rtl_loiter_z = -min(home_h + self.params["RTL_DESCEND_ALT"], h_r)
+        self._set_mode(Px4Mode.AUTO_RTL)
+        self.rtl_phase = RtlPhase.CLIMB
+        self._count("rtl_entered")
+        self._say(MAV_SEVERITY_INFO,
+                  f"RTL: return at {h_r:.0f} m ({h_r - home_h:.0f} m above home)")
+        if -float(view.pos_ned_m[2]) < h_r - self.params["NAV_MC_ALT_RAD"]:
+            self._say(MAV_SEVERITY_INFO, "RTL: climbing")
+
+    def _rtl_step(self, now_s: float, view: VehicleView) -> None:
+        """Move the RTL target for this control period and advance the phase (class docstring)."""
+        dt = max(0.0, now_s - self._rtl_target_s)
+        self._rtl_target_s = now_s
+        tgt = self._rtl_target
+        before = tgt.copy()
+        pos = view.pos_ned_m
+        alt_rad = self.params["NAV_MC_ALT_RAD"]
+        phase = self.rtl_phase
+        if phase is RtlPhase.CLIMB:
+            tgt[2] = max(tgt[2] - self.params["MPC_Z_V_AUTO_UP"] * dt, self._rtl_z)
+            if tgt[2] <= self._rtl_z and abs(float(pos[2]) - self._rtl_z) <= alt_rad:
+                self.rtl_phase = RtlPhase.RETURN
+                self._say(MAV_SEVERITY_INFO, "RTL: returning home")
+        elif phase is RtlPhase.RETURN:
+            home_xy = self.home_ned_m[0:2]
+            gap = home_xy - tgt[0:2]
+            dist = float(np.hypot(gap[0], gap[1]))
+            step = self.params["MPC_XY_CRUISE"] * dt
+            tgt[0:2] = home_xy if dist <= step else tgt[0:2] + gap * (step / dist)
+            tgt[2] = self._rtl_z
+            off = math.hypot(float(pos[0] - home_xy[0]), float(pos[1] - home_xy[1]))
+            if (dist <= step and off <= self.params["NAV_ACC_RAD"]
+                    and abs(float(pos[2]) - self._rtl_z) <= alt_rad):
+                self.rtl_phase = RtlPhase.DESCEND
+                if self._rtl_loiter_z > self._rtl_z:
+                    self._say(MAV_SEVERITY_INFO, "RTL: descending")
+        elif phase is RtlPhase.DESCEND:
+            tgt[2] = min(tgt[2] + self.params["MPC_Z_V_AUTO_DN"] * dt, self._rtl_loiter_z)
+            if tgt[2] >= self._rtl_loiter_z and abs(float(pos[2]) - self._rtl_loiter_z) <= alt_rad:
+                self.rtl_phase = RtlPhase.LOITER
+                self._rtl_loiter_since_s = now_s
+                if self.params["RTL_LAND_DELAY"] < 0:
+                    self._say(MAV_SEVERITY_INFO, "RTL: completed, loitering")
+        elif phase is RtlPhase.LOITER:
+            delay = self.params["RTL_LAND_DELAY"]
+            if delay >= 0 and now_s - self._rtl_loiter_since_s >= delay:
+                self.rtl_phase = RtlPhase.LAND
+                self._hold_pos = np.array([self.home_ned_m[0], self.home_ned_m[1], tgt[2]])
+                self._say(MAV_SEVERITY_INFO, "RTL: land at home")
+        if self.rtl_phase is not RtlPhase.LAND:
+            self._hold_pos = tgt.copy()
+            # the target's velocity this period, fed forward as PX4's trajectory setpoint is:
+            # the vehicle climbs at MPC_Z_V_AUTO_UP instead of trailing the target
+            self._hold_vel = (tgt - before) / dt if dt > 0.0 else np.zeros(3)
+        else:
+            self._hold_vel = np.zeros(3)
 
     def _low_thrust_norm(self) -> float:
         thr_min = self.params["MPC_THR_MIN"]
@@ -832,6 +1013,14 @@ class Px4Persona(Persona):
             return self._hold_demand(view)
         if self.mode is Px4Mode.AUTO_LAND:
             return self._land_demand(view, self.params["MPC_LAND_SPEED"])
+        if self.mode is Px4Mode.AUTO_RTL:
+            if self.landed:  # PX4: a landed vehicle does not start a return
+                self._rtl_target_s = now_s
+                return self._hold_demand(view)
+            self._rtl_step(now_s, view)
+            if self.rtl_phase is RtlPhase.LAND:
+                return self._land_demand(view, self.params["MPC_LAND_SPEED"])
+            return self._hold_demand(view)
         sp = self.last_setpoint
         if sp is None:  # cannot happen: OFFBOARD needs a stream
             return self._hold_demand(view)
@@ -1097,5 +1286,5 @@ def make_persona(kind: AutopilotType | str, vehicle: VehicleParams, sysid: int =
 __all__ = [
     "ArduCopterMode", "ArduPilotPersona", "AttitudeSetpoint", "AutopilotType", "Behaviour",
     "Demand", "DemandKind", "ParamSpec", "ParamStore", "Persona", "PersonaError", "Px4Mode",
-    "Px4Persona", "SetpointVerdict", "VehicleView", "make_persona",
+    "Px4Persona", "RtlPhase", "SetpointVerdict", "VehicleView", "make_persona",
 ]

@@ -143,7 +143,8 @@ class WorldPlant:
         m = w.measured_vehicle()
         pos, vel = m.pos_ned_m, m.vel_ned_m_s
         if kind is DemandKind.HOLD:
-            self._sp = self.outer.hold_setpoint(pos, vel, demand.hold_pos_ned_m, demand.yaw_rad, dt)
+            self._sp = self.outer.hold_setpoint(pos, vel, demand.hold_pos_ned_m, demand.yaw_rad, dt,
+                                                demand.hold_vel_ned_m_s)
         elif kind is DemandKind.LAND:
             self._sp = self.outer.land_setpoint(pos, vel, demand.hold_pos_ned_m, demand.yaw_rad, dt,
                                                 demand.descent_speed_m_s)

@@ -70,7 +70,8 @@ vehicle_system_id: 1
 ship_system_id: 2
 
 # --- faults and health (docs/safety.md) ---
-autopilot_setpoint_timeout_s: 1.0  # set at setup: PX4 COM_OF_LOSS_T (default 1 s), ArduPilot GUID_TIMEOUT (default 3 s)
+autopilot_setpoint_timeout_s: 0.5  # set at setup: PX4 COM_OF_LOSS_T (default 1 s), ArduPilot GUID_TIMEOUT (default 3 s); 25 missed setpoints
+offboard_loss_action: return    # set at setup: PX4 COM_OBL_RC_ACT=3, COM_FAIL_ACT_T=0, RTL_CONE_ANG=0, RTL_LAND_DELAY=-1 (climb clear, never land blind); leave: the autopilot's own
 on_link_loss: resume            # after an autopilot-link outage: resume (re-engage, climb, track, land) or hold
 link_gap_s: 0.5                 # a telemetry gap this long is an outage (10 % loss never makes one: 25 frames in a row)
 link_settle_s: 1.5              # link back: wait this long without commanding (> PX4 COM_OF_LOSS_T = 1 s) before resuming

@@ -108,7 +108,10 @@ class FakeWorld:
         self.touchdown_speed: float | None = None
         self.touchdown_lateral: float | None = None
         self.params = {"MPC_THR_HOVER": (c.hover, 9), "MOT_THST_HOVER": (c.hover, 9), "GUID_OPTIONS": (0.0, 2),
-                       "COM_OF_LOSS_T": (1.0, 9), "GUID_TIMEOUT": (3.0, 9)}
+                       "COM_OF_LOSS_T": (1.0, 9), "GUID_TIMEOUT": (3.0, 9),
+                       # PX4's offboard-loss failsafe, at PX4's defaults (6: INT32, bytewise on the wire)
+                       "COM_OBL_RC_ACT": (0.0, 6), "COM_FAIL_ACT_T": (5.0, 9), "RTL_CONE_ANG": (45.0, 6),
+                       "RTL_LAND_DELAY": (0.0, 9)}
         self.sp: tuple | None = None
         self.sp_times: list[int] = []
         self.stream_start: float | None = None
@@ -180,7 +183,11 @@ class FakeWorld:
             elif t == "PARAM_SET":
                 name = m.param_id
                 if name in self.params and self.cfg.param_set_works:
-                    self.params[name] = (float(m.param_value), self.params[name][1])
+                    ty = self.params[name][1]
+                    v = float(m.param_value)
+                    if self.cfg.kind == "px4" and ty != 9:  # PX4 sends integers bytewise
+                        v = float(struct.unpack("<i", struct.pack("<f", v))[0])
+                    self.params[name] = (v, ty)
                 self._param_value(name)
             elif t == "NAMED_VALUE_FLOAT":
                 self.named[m.name] = m.value

@@ -224,7 +224,38 @@ def test_setup_sets_the_autopilot_setpoint_timeout(kind, param, before):
     assert w.params[param][0] == before
     run_lockstep(d, w, 10.0, stop_when=lambda d, w: d.phase is Phase.CLIMB)
     assert w.params[param][0] == pytest.approx(d.profile.autopilot_setpoint_timeout_s)
-    assert d.setpoint_timeout["state"] == ("verified" if before == 1.0 else "set and verified")
+    assert d.setpoint_timeout["state"] == ("verified" if before == d.profile.autopilot_setpoint_timeout_s
+                                           else "set and verified")
+
+
+RETURN = {"COM_OBL_RC_ACT": 3.0, "COM_FAIL_ACT_T": 0.0, "RTL_CONE_ANG": 0.0, "RTL_LAND_DELAY": -1.0}
+
+
+@pytest.mark.parametrize("action", ["return", "leave"])
+def test_setup_sets_px4_offboard_loss_to_return_and_never_land(action):
+    d, w = build("px4", offboard_loss_action=action)
+    before = {k: w.params[k][0] for k in RETURN}
+    run_lockstep(d, w, 10.0, stop_when=lambda d, w: d.phase is Phase.CLIMB)
+    assert d.phase is Phase.CLIMB
+    now = {k: w.params[k][0] for k in RETURN}
+    if action == "return":
+        assert now == RETURN and d.offboard_loss["action"] == "return"
+        assert [r["state"] for r in d.offboard_loss["params"]] == ["set and verified"] * 4
+    else:
+        assert now == before and d.offboard_loss["params"] == []
+
+
+def test_offboard_loss_settings_that_cannot_be_set_are_recorded_not_fatal():
+    d, w = build("px4", world_kw=dict(param_set_works=False))
+    run_lockstep(d, w, 10.0, stop_when=lambda d, w: d.phase is Phase.STREAM)
+    assert d.setup_done and d.offboard_loss["action"] == "return (incomplete)"
+    assert all(r["state"].startswith("not set") for r in d.offboard_loss["params"])
+
+
+def test_ardupilot_has_no_return_failsafe_to_set():
+    d, w = build("ardupilot")
+    run_lockstep(d, w, 10.0, stop_when=lambda d, w: d.phase is Phase.STREAM)
+    assert d.setup_done and d.offboard_loss["params"] == [] and "none" in d.offboard_loss["action"]
 
 
 def test_telemetry_that_stops_while_heartbeats_go_on_is_a_link_loss():

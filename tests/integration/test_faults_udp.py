@@ -12,9 +12,9 @@ Each test names the fault and the outcome the companion's rules promise (``docs/
   stops commanding (no setpoint reaches the simulator), PX4's offboard-loss failsafe takes the
   vehicle (AUTO.LOITER); with ``on_link_loss: resume`` the companion re-engages from a climb and
   lands, with ``hold`` it leaves the vehicle in the autopilot's hold mode, airborne;
-* the companion killed (SIGKILL) mid-descent: the simulated autopilot's failsafe (hold, then land
-  at MPC_LAND_SPEED) has the vehicle; no deck strike (closing speed at or above the 2 m/s
-  deck-operations limit), no fall into the sea; the companion's logs are readable.
+* the companion killed (SIGKILL) mid-descent: the simulated autopilot's failsafe, set up by the
+  companion as a Return that never lands by itself, climbs the vehicle clear of the deck; no
+  contact at all, no fall into the sea; the companion's logs are readable.
 
 A shortened profile (20 s of tracking, 10 s on a retry) keeps each run to some 60-110 s of
 simulated time. Times of the fault windows are simulation time; the companion is started first
@@ -36,6 +36,7 @@ import pytest
 
 from companion.gainfile import default_gain_file_path, load_gain_file
 from companion.logs import read_ticks
+from companion.params import load_vehicle
 from companion.profile import PAPER_PROFILE_PATH
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
@@ -267,24 +268,42 @@ def test_autopilot_link_outage_with_hold_leaves_the_vehicle_holding(tmp_path):
     assert "Failsafe: landing" not in r["sim_err"]
 
 
-def test_sigkill_mid_descent_leaves_the_autopilot_to_its_failsafe_without_a_deck_strike(tmp_path):
+@pytest.mark.parametrize("into_descent_s", [10.0, 22.0])  # 7 m and 0.5 m above the pad
+def test_sigkill_mid_descent_leaves_the_autopilot_to_its_failsafe_without_a_deck_strike(tmp_path, into_descent_s):
     """The companion is SIGKILLed just after ``kill_t``; to the simulator it dies at exactly
     ``kill_t`` (everything it sends from then on is dropped), so that the run is the same whatever
-    the few milliseconds the kill takes: the failsafe's landing meets the deck at a phase that
-    depends on when it starts (0.1 s earlier or later changes the contact speed by up to 0.8 m/s)."""
+    the few milliseconds the kill takes. The companion's set-up (``offboard_loss_action:
+    return``) has made PX4's offboard-loss failsafe a Return at once that climbs and never lands by
+    itself (COM_OBL_RC_ACT = 3, COM_FAIL_ACT_T = 0, RTL_CONE_ANG = 0, RTL_LAND_DELAY = -1): the
+    vehicle climbs away from the heaving deck and waits there, armed, with no contact at all,
+    even when killed 0.5 m above the pad: its last setpoint is flown for the 0.5 s of
+    COM_OF_LOSS_T the companion set (PX4's defaults: 1 s of it, a 5 s hold low over the deck,
+    then a blind landing: 1.48 m/s, 1.89 N s against the 1.435 N s bound when killed 10 s in)."""
     gains = load_gain_file(default_gain_file_path())
-    kill_t = DESCENT_START_S + 10.0
+    gear_m = load_vehicle().landing_gear_height_m
+    kill_t = DESCENT_START_S + into_descent_s
     r = _fly(tmp_path, ["--seed", "1", "--outage", f"{kill_t},1000", "--fault-direction", "from-companion"],
              ["--profile", str(_profile(tmp_path))], DESCENT_START_S + 40.0,
              kill_when=lambda row: row["phase"] == "DESCEND" and float(row["t_s"]) >= kill_t + 0.04)
     assert r["killed_at"] is not None and r["code"] == -signal.SIGKILL, _why(r)
-    assert "Failsafe: offboard signal lost" in r["sim_err"]
-    contacts = [e for e in r["events"] if e["kind"] in ("touchdown", "bounce", "deck_strike")]
-    assert not [e for e in r["events"] if e["kind"] in ("deck_strike", "sea")], r["events"]
-    assert all(e["rel_vertical_speed_m_s"] < STRIKE_SPEED_M_S for e in contacts)
+    assert "Failsafe: offboard signal lost" in r["sim_err"] and "Failsafe: returning" in r["sim_err"]
+    assert [p["state"] for p in r["run"]["offboard_loss"]["params"]] == ["set and verified"] * 4
+    # no contact of any kind: the failsafe never meets the deck (so no impulse, none above the bound)
+    contacts = [e for e in r["events"] if e["kind"] in ("touchdown", "bounce", "deck_strike", "sea")]
+    assert not contacts, contacts
+    t = r["record"]["time_s"].reshape(-1)
+    mode = _series(r, "extra_ap_custom_mode")[:, 0].astype(np.int64)
+    armed = _series(r, "armed")[:, 0].astype(bool)
+    height = -_series(r, "pos_ned_m")[:, 2]
+    deck = -_series(r, "pad_pos_ned_m")[:, 2]
+    after = t > kill_t + 1.5  # COM_OF_LOSS_T = 1 s after the last setpoint, then AUTO.RTL at once
+    assert np.all(mode[after] == (4 << 16 | 5 << 24)) and armed[after].all()  # AUTO.RTL, airborne
+    gap = height - deck
+    near = (t > kill_t) & (t < kill_t + 10.0)
+    assert gap[near].min() > gear_m  # the gear never reaches the pad
+    assert gap[t > kill_t + 12.0].min() > 20.0  # climbed clear of the deck's heave (+-3.4 m)
     # the companion's logs after SIGKILL: every ticks.csv row whole, run.json whole
     assert r["run"]["health"]["ticks"] > 0 and "exit_code" not in r["run"]
-    td = contacts[0] if contacts else None
-    print(f"SIGKILL at {r['killed_at']:.2f} s: autopilot failsafe; first contact "
-          + (f"{td['kind']} at {td['time_s']:.2f} s, {td['rel_vertical_speed_m_s']:.2f} m/s, impulse "
-             f"{td['impulse_n_s']:.3f} N s (certified bound {gains.impulse_bound_n_s:.3f})" if td else "none"))
+    print(f"SIGKILL at {r['killed_at']:.2f} s: PX4 Return failsafe; closest to the pad "
+          f"{gap[near].min():.2f} m, {gap[-1]:.1f} m above it at the end; no contact "
+          f"(certified bound {gains.impulse_bound_n_s:.3f} N s)")

@@ -172,3 +172,16 @@ def test_inner_setpoint_validation():
     sp = FC.InnerSetpoint.make(2)
     with pytest.raises(FC.FlightControlError, match="shape"):
         sp.validate(3)
+
+
+def test_hold_setpoint_feeds_the_target_velocity_forward():
+    """On a target moving at v, with the vehicle on it at v, the velocity error is zero: the
+    demand is the hover thrust, level (no integral yet); without the feed-forward the loop
+    would brake the vehicle to a stop."""
+    ol = FC.OuterLoops(P, 1)
+    v = np.array([0.0, 0.0, -2.0])
+    on = ol.hold_setpoint(np.zeros(3), v, np.zeros(3), 0.0, 0.01, target_vel_ned_m_s=v)
+    assert on.thrust_n[0] == pytest.approx(P.mass_kg * GRAVITY_M_S2, rel=1e-9)
+    ol.reset()
+    off = ol.hold_setpoint(np.zeros(3), v, np.zeros(3), 0.0, 0.01)
+    assert off.thrust_n[0] < 0.5 * P.mass_kg * GRAVITY_M_S2  # brakes the climb
