@@ -285,7 +285,10 @@ class LandingProcedure:
             self._start_transfer(i, t, meas, live=bool(deck_ok))
         elif phase is Phase.TRACK:
             self.track_t0[i] = t
-            self.track_duration[i] = p.track_duration_s if self.attempts[i] <= 1 else p.retry_track_duration_s
+            base = p.track_duration_s if self.attempts[i] <= 1 else p.retry_track_duration_s
+            # the descent waits for the lateral transfer to end (over the pad) and settle
+            left = float(self.transfer_t0[i] + self.transfer_dur[i] - t) if not math.isnan(self.transfer_t0[i]) else 0.0
+            self.track_duration[i] = max(base, left + p.transfer_settle_s) if left > 0.0 else base
             e0 = np.nan_to_num(self.track_error(i, meas), nan=0.0)
             self.attraction_s[i] = float(controller.monitor.attraction_time_s(e0))
         elif phase is Phase.WAVE_OFF:

@@ -95,6 +95,7 @@ class LandingProfile:
     ship_system_id: int = param("-", ge=1, le=255, doc="the ship deck reference's system id")
 
     # --- faults and health (docs/safety.md; defaults so that older profile files still load) ---
+    transfer_settle_s: float = param("s", default=2.0, ge=0.0, doc="time over the pad after the lateral transfer before the descent may start: tracking lasts at least the transfer's remaining time plus this (a long transfer, e.g. after a drift in an autopilot failsafe, delays the descent instead of landing beside the pad)")
     autopilot_setpoint_timeout_s: float = param("s", default=0.5, ge=0.0, le=5.0, doc="set at setup: how long the autopilot flies the last setpoint once the stream stops (PX4 COM_OF_LOSS_T, ArduPilot GUID_TIMEOUT; 0: leave the autopilot's value)")
     offboard_loss_action: str = param("-", default="return", choices=("return", "leave"),
                                       doc="set at setup: what the autopilot does when the companion's setpoints stop (a killed companion, a lost link): return (PX4: Return at once, climb to RTL_RETURN_ALT, loiter, never land by itself) or leave (the autopilot's own settings; PX4's default holds 5 s low over the deck, then lands blind)")

@@ -23,6 +23,7 @@ lateral_k4: [3.0, 3.0, 3.0]
 lateral_adaptation_1_s2: 1.0    # chosen: wind-estimate gain; closed-loop poles -0.43, -0.78 +- 1.30i (docs/control.md)
 lateral_force_filter_s: 0.15     # chosen: tau = alpha2 / LPF(u + g) decouples the lean from the heave (docs/control.md)
 lateral_transfer_speed_m_s: 0.5 # chosen: the (1, 1) m offset is removed along a smooth path, ~4 s
+transfer_settle_s: 2.0          # chosen: tracking lasts at least the transfer's remaining time + 2 s (no descent beside the pad)
 max_tilt_deg: 35.0              # as the vehicle file: margin over the 15 deg wind lean
 
 # --- thrust ---

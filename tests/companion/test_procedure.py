@@ -187,6 +187,34 @@ def test_track_reference_is_the_landing_descent_and_attraction_time_eq28(setup):
     assert inp["track_time_s"] == pytest.approx(2.0) and inp["attempts"] == 1
 
 
+def test_descent_waits_for_a_long_lateral_transfer(setup):
+    """A retry that starts far from the pad (a drift in the autopilot's failsafe): tracking lasts
+    the transfer's remaining time plus transfer_settle_s, so the descent starts over the pad; a
+    short transfer leaves the nominal tracking time."""
+    vehicle, profile, gains, tm = setup
+    ctrl = LandingController(gains, vehicle, profile, tm, (1,))
+    for off_m, want in ((28.0, None), (0.5, profile.retry_track_duration_s)):
+        proc = LandingProcedure(profile, vehicle, 1, Phase.LINK_LOST)
+        m = _meas(1, z=-9.0, vz=0.0, pad_z=-1.0, pad_vz=0.0, xy=(-off_m, 0.0))
+        proc.attempts[0] = 1
+        proc.enter(0, Phase.CLIMB, 10.0, m, True, ctrl)  # attempt 2: climb and transfer from here
+        transfer_s = off_m / profile.lateral_transfer_speed_m_s
+        proc.enter(0, Phase.TRACK, 14.0, m, True, ctrl)
+        if want is None:
+            want = 10.0 + transfer_s - 14.0 + profile.transfer_settle_s
+            assert want > profile.retry_track_duration_s
+        assert proc.track_duration[0] == pytest.approx(want)
+        assert proc.inputs(0, 14.0)["track_duration_s"] == pytest.approx(want)
+        # the reference is eq. 33 with t0 = the extended tracking time
+        for tt in (profile.retry_track_duration_s, want, want + 5.0):
+            oracle = refs.landing_descent(tt, profile.hover_height_m, profile.final_height_m, want,
+                                          profile.descent_duration_s,
+                                          profile.pad_above_deck_m + profile.final_sink_height_m,
+                                          profile.final_sink_rate_m_s, profile.final_sink_accel_m_s2)
+            ref = proc.reference(14.0 + tt, m)
+            assert float(ref.height_m[0]) == pytest.approx(float(oracle.height_m))
+
+
 def test_deck_mean_is_a_first_order_low_pass(setup):
     vehicle, profile, *_ = setup
     proc = LandingProcedure(profile, vehicle, 2)

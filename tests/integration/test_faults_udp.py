@@ -101,7 +101,7 @@ def _last_row(path: Path) -> dict[str, str] | None:
 
 
 def _fly(tmp: Path, sim_args: list[str], comp_args: list[str], duration_s: float,
-         kill_when=None) -> dict:  # noqa: ANN001
+         kill_when=None, autopilot: str = "px4") -> dict:  # noqa: ANN001
     """Run the companion, then the simulator; wait for the companion (or SIGKILL it when
     ``kill_when(last ticks.csv row)`` says so, then let the simulator run to its end)."""
     _need_fault_options()
@@ -115,7 +115,7 @@ def _fly(tmp: Path, sim_args: list[str], comp_args: list[str], duration_s: float
                                  "--max-time", str(RUN_TIMEOUT_S - 30), *comp_args],
             stdout=subprocess.PIPE, stderr=open(tmp / "companion.err", "w"), text=True)
         sim = subprocess.Popen(
-            _exe("sitl-bridge") + ["--url", f"udpout:127.0.0.1:{port}", "--autopilot-type", "px4", "--clock", "lockstep",
+            _exe("sitl-bridge") + ["--url", f"udpout:127.0.0.1:{port}", "--autopilot-type", autopilot, "--clock", "lockstep",
                                    "--speedup", "10", "--duration", str(duration_s), "--record", str(rec),
                                    "--log-level", "info", *sim_args],
             stdout=subprocess.DEVNULL, stderr=open(tmp / "sim.err", "w"))
@@ -217,10 +217,10 @@ def test_deck_outage_in_the_descent_waves_off_on_own_state_then_lands_signed(tmp
     assert "rx_bad_signature" not in r["sim_err"] and "rx_unsigned" not in r["sim_err"]
 
 
-def _outage_run(tmp_path, on_link_loss: str, duration_s: float) -> tuple[dict, float]:
+def _outage_run(tmp_path, on_link_loss: str, duration_s: float, autopilot: str = "px4") -> tuple[dict, float]:
     t_out = DESCENT_START_S + 8.0
     r = _fly(tmp_path, ["--outage", f"{t_out},3", "--seed", "5"],
-             ["--profile", str(_profile(tmp_path, on_link_loss=on_link_loss))], duration_s)
+             ["--profile", str(_profile(tmp_path, on_link_loss=on_link_loss))], duration_s, autopilot=autopilot)
     return r, t_out
 
 
@@ -252,6 +252,28 @@ def test_autopilot_link_outage_hands_over_to_the_failsafe_then_resumes_from_a_cl
     fs = _series(r, "extra_ap_failsafe")[:, 0].astype(bool)
     assert fs[(t > t_out + 1.2) & (t < t_lost)].all()
     assert r["run"]["link_losses"] == 1 and r["run"]["resumes"] == 1 and r["run"]["attempts"] == 2
+
+
+def test_ardupilot_link_outage_drift_then_resume_lands_on_the_pad(tmp_path):
+    """ArduPilot's answer to lost setpoints (GUID_TIMEOUT: level, zero climb rate) lets the 30 kt
+    wind carry the vehicle far downwind during a 3 s outage; the resume's lateral transfer back
+    is long, and the descent waits for it (tracking lasts the transfer plus transfer_settle_s):
+    the landing is on the pad, within the bound (before that rule it descended beside the pad,
+    caught its edge and fell into the sea)."""
+    gains = load_gain_file(default_gain_file_path())
+    r, t_out = _outage_run(tmp_path, "resume", 200, autopilot="ardupilot")
+    assert r["code"] == 0, _why(r)
+    td = _touchdown_ok(r, gains.impulse_bound_n_s)
+    names = _transitions(r["run"])
+    assert "LINK_LOST" in names and names[-3:] == ["DESCEND", "TOUCHDOWN", "DONE"] and r["run"]["resumes"] == 1
+    t = r["record"]["time_s"].reshape(-1)
+    off = np.hypot(*(_series(r, "pos_ned_m")[:, :2] - _series(r, "pad_pos_ned_m")[:, :2]).T)
+    drift = off[(t > t_out) & (t < t_out + 8.0)].max()
+    assert drift > 5.0  # the case this test is about: far from the pad after the outage
+    at_td = off[np.searchsorted(t, td["time_s"])]
+    assert at_td < 0.5, f"touchdown {at_td:.2f} m from the pad centre"
+    print(f"ArduPilot outage: drift {drift:.1f} m, touchdown {at_td:.2f} m from the pad centre, "
+          f"impulse {td['impulse_n_s']:.3f} N s (bound {gains.impulse_bound_n_s:.3f})")
 
 
 def test_autopilot_link_outage_with_hold_leaves_the_vehicle_holding(tmp_path):
