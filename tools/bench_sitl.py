@@ -17,7 +17,9 @@
    nominal interval is the difference of the messages' simulation-time stamps) after a 2 s
    warm-up, at the sender (a :class:`StampLink` notes when each frame leaves) and at a receiver
    (``sitl-bridge --clock realtime`` in a subprocess, a raw UDP socket here timestamps every
-   datagram; this includes the receiver's own scheduling). Target: p99 within 1 ms.
+   datagram; this includes the receiver's own scheduling) and, for the same datagrams, by the
+   kernel's arrival stamp (``SO_TIMESTAMPNS``: the wire, without the receiver's wake-up).
+   Target: p99 within 1 ms.
 
 No timing is asserted anywhere in the tests; this script prints the figures.
 """
@@ -166,21 +168,27 @@ def bench_jitter(seconds: float) -> None:
     sock.bind(("127.0.0.1", 0))
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
     sock.settimeout(0.5)
+    kernel_stamps = _enable_kernel_stamps(sock)
     port = sock.getsockname()[1]
     proc = subprocess.Popen([sys.executable, "-m", "sitl_bridge", "--clock", "realtime",
                              "--duration", str(seconds), "--url", f"udpout:127.0.0.1:{port}",
                              "--log-level", "warning"])
     arrivals: dict[tuple[int, int], list[tuple[float, float]]] = {}
+    in_kernel: dict[tuple[int, int], list[tuple[float, float]]] = {}
     deadline = time.monotonic() + seconds + 30
     try:
         while time.monotonic() < deadline:
             try:
-                data = sock.recv(65535)
+                data, anc, _, _ = sock.recvmsg(65535, socket.CMSG_SPACE(16))
             except TimeoutError:
                 if proc.poll() is not None:
                     break
                 continue
             _note(arrivals, data, time.perf_counter())
+            for level, kind, raw in anc:
+                if kernel_stamps and level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(raw) >= 16:
+                    sec, nsec = struct.unpack_from("qq", raw)
+                    _note(in_kernel, data, sec + nsec * 1e-9)
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -188,6 +196,21 @@ def bench_jitter(seconds: float) -> None:
         sock.close()
     _report(f"real-time interval error |dt - nominal| at a receiver in another process over "
             f"{seconds:.0f} s (2 s warm-up dropped):", arrivals)
+    if in_kernel:
+        _report("  the same datagrams by the kernel's arrival stamp (SO_TIMESTAMPNS: the wire, without "
+                "the receiver's wake-up):", in_kernel)
+
+
+SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
+"""Linux's per-datagram arrival stamp (struct timespec, CLOCK_REALTIME) as ancillary data."""
+
+
+def _enable_kernel_stamps(sock: socket.socket) -> bool:
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+    except OSError:
+        return False
+    return True
 
 
 def main(argv: list[str] | None = None) -> int:
