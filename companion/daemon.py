@@ -745,11 +745,16 @@ class Daemon:
         elif phase is Phase.TOUCHDOWN:
             self._start_task("disarm", self._disarm_task())
         elif phase is Phase.FAILED:
-            if old.commanding and old is not Phase.TOUCHDOWN:  # never ask a vehicle on the deck to hold
+            if old.commanding and old is not Phase.TOUCHDOWN and self._still_ours():
+                # the companion gives up a vehicle it still flies: the autopilot's hold mode. Never
+                # on the deck, and never after a takeover (a pilot, a ground station, or the
+                # autopilot's own failsafe, e.g. its Return, has it: the companion does not fight it)
                 self._request_hold_mode()
-            elif old is Phase.LINK_LOST and self._airborne_with_link():
+            elif old is Phase.LINK_LOST and self._airborne_with_link() and (
+                    self._still_ours() or not self._return_failsafe_in_place()):
                 # link back, no resume (on_link_loss: hold, no retries left): the autopilot's hold
-                # mode, rather than its failsafe's blind landing on a heaving deck
+                # mode, rather than its failsafe's blind landing on a heaving deck; a Return set up
+                # by the companion (climbing clear, never landing) is left to fly
                 self._request_hold_mode()
         elif phase is Phase.LINK_LOST:
             self.link_losses += 1
@@ -766,6 +771,15 @@ class Daemon:
         landed = self.link.landed_state == MAV_LANDED_STATE_ON_GROUND
         return (hb is not None and hb.armed and not landed
                 and self.link.autopilot_age_s() <= self.profile.heartbeat_timeout_s)
+
+    def _still_ours(self) -> bool:
+        """The latest HEARTBEAT shows the companion's mode (OFFBOARD / GUIDED), armed."""
+        hb, ap = self.link.heartbeat, self.ap_profile
+        return bool(hb is not None and ap is not None and hb.armed and ap.is_offboard(hb.custom_mode))
+
+    def _return_failsafe_in_place(self) -> bool:
+        """``offboard_loss_action: return`` set and verified at setup (``run.json``: offboard_loss)."""
+        return self.offboard_loss.get("action") == "return"
 
     def _request_hold_mode(self) -> None:
         ap = self.ap_profile

@@ -100,7 +100,7 @@ class LandingProfile:
     offboard_loss_action: str = param("-", default="return", choices=("return", "leave"),
                                       doc="set at setup: what the autopilot does when the companion's setpoints stop (a killed companion, a lost link): return (PX4: Return at once, climb to RTL_RETURN_ALT, loiter, never land by itself) or leave (the autopilot's own settings; PX4's default holds 5 s low over the deck, then lands blind)")
     on_link_loss: str = param("-", default="resume", choices=("resume", "hold"),
-                              doc="after an autopilot-link outage: resume (re-engage, climb, track, land) or hold (leave the vehicle in the autopilot's hold mode)")
+                              doc="after an autopilot-link outage: resume (re-engage, climb, track, land) or hold (no resume: the vehicle is left to the autopilot, in the Return set up at start, else in its hold mode)")
     link_gap_s: float = param("s", default=0.5, gt=0.0, doc="telemetry-clock gap between two LOCAL_POSITION_NED that counts as an autopilot-link outage")
     link_settle_s: float = param("s", default=1.5, ge=0.0, doc="once the link is back, time without commanding before resuming (above the autopilot's offboard-loss timeout, PX4 COM_OF_LOSS_T = 1 s)")
     link_recovery_timeout_s: float = param("s", default=60.0, gt=0.0, doc="wall time in LINK_LOST without a usable link before giving up (FAILED)")

@@ -214,8 +214,19 @@ def test_a_mode_change_without_an_outage_is_a_takeover_not_resumed():
     d, w = build()
     run_lockstep(d, w, 60.0, stop_when=lambda d, w: d.phase is Phase.TRACK and d.link.telemetry_s > 6.0)
     w.mode = "hold"  # a pilot or a ground station took the vehicle
+    n_cmd = len(w.commands)
     run_lockstep(d, w, 3.0)
     assert d.phase is Phase.FAILED and "left offboard" in d.phase_reason and d.link_losses == 0
+    assert w.commands[n_cmd:] == []  # no mode request over the takeover: the companion never fights it
+
+
+def test_giving_up_a_vehicle_still_in_offboard_asks_for_the_hold_mode():
+    d, w = build()
+    run_lockstep(d, w, 60.0, stop_when=lambda d, w: d.phase is Phase.TRACK and d.link.telemetry_s > 6.0)
+    n_cmd = len(w.commands)
+    d._enter(Phase.FAILED, "test: the companion gives up", None)  # noqa: SLF001 - any FAILED cause
+    w.receive()
+    assert (176, 1.0, 4.0) in w.commands[n_cmd:]  # PX4 AUTO (.LOITER): still ours, so handed over
 
 
 @pytest.mark.parametrize("kind,param,before", [("px4", "COM_OF_LOSS_T", 1.0), ("ardupilot", "GUID_TIMEOUT", 3.0)])

@@ -10,8 +10,9 @@ Each test names the fault and the outcome the companion's rules promise (``docs/
   with MAVLink 2 signing on both sides (signing end to end: every frame signed and checked);
 * the autopilot link lost for 3 s (every frame, both directions) during the descent: the companion
   stops commanding (no setpoint reaches the simulator), PX4's offboard-loss failsafe takes the
-  vehicle (AUTO.LOITER); with ``on_link_loss: resume`` the companion re-engages from a climb and
-  lands, with ``hold`` it leaves the vehicle in the autopilot's hold mode, airborne;
+  vehicle (AUTO.RTL, as the companion set it up); with ``on_link_loss: resume`` the companion re-engages from a climb and
+  lands, with ``hold`` it leaves the vehicle to the autopilot's Return (set up by the companion),
+  climbing clear, airborne;
 * the companion killed (SIGKILL) mid-descent: the simulated autopilot's failsafe, set up by the
   companion as a Return that never lands by itself, climbs the vehicle clear of the deck; no
   contact at all, no fall into the sea; the companion's logs are readable.
@@ -284,10 +285,14 @@ def test_autopilot_link_outage_with_hold_leaves_the_vehicle_holding(tmp_path):
     t = r["record"]["time_s"].reshape(-1)
     mode = _series(r, "extra_ap_custom_mode")[:, 0].astype(np.int64)
     armed = _series(r, "armed")[:, 0].astype(bool)
-    after = t > t_out + 6.5  # past PX4's hold time before its failsafe lands (COM_FAIL_ACT_T = 5 s)
-    assert np.all(mode[after] == (4 << 16 | 3 << 24)) and armed[after].all()  # AUTO.LOITER, no landing
+    after = t > t_out + 1.0  # COM_OF_LOSS_T = 0.5 s after the last setpoint: the Return set up
+    # the companion leaves the Return it set up (climbing clear, never landing) to fly: no hold
+    # request over it, AUTO.RTL and armed to the end
+    assert np.all(mode[after] == (4 << 16 | 5 << 24)) and armed[after].all()
     assert not r["events"], r["events"]  # airborne: no contact at all
-    assert "Failsafe: landing" not in r["sim_err"]
+    assert "Failsafe: landing" not in r["sim_err"] and "RTL: climbing" in r["sim_err"]
+    height = -_series(r, "pos_ned_m")[:, 2] + _series(r, "pad_pos_ned_m")[:, 2]
+    assert height[-1] > 20.0  # climbed clear of the deck
 
 
 @pytest.mark.parametrize("into_descent_s", [10.0, 22.0])  # 7 m and 0.5 m above the pad
