@@ -295,6 +295,23 @@ def test_autopilot_link_outage_with_hold_leaves_the_vehicle_holding(tmp_path):
     assert height[-1] > 20.0  # climbed clear of the deck
 
 
+def test_uplink_only_outage_is_a_takeover_left_to_the_return(tmp_path):
+    """Only the companion's setpoints are lost (telemetry keeps coming): PX4 leaves OFFBOARD for the
+    Return the companion set up with no gap in the telemetry, which the companion cannot tell
+    from a takeover: FAILED (exit 4), no mode request over it, the vehicle climbs clear."""
+    t_out = DESCENT_START_S + 12.0
+    r = _fly(tmp_path, ["--seed", "2", "--outage", f"{t_out},3", "--fault-direction", "from-companion"],
+             ["--profile", str(_profile(tmp_path))], DESCENT_START_S + 35.0)
+    assert r["code"] == 4, _why(r)
+    tr = r["run"]["transitions"]
+    assert tr[-1][2] == "FAILED" and "left offboard" in tr[-1][3] and r["run"]["link_losses"] == 0
+    assert not [e for e in r["events"] if e["kind"] in ("touchdown", "bounce", "deck_strike", "sea")]
+    mode = _series(r, "extra_ap_custom_mode")[:, 0].astype(np.int64)
+    assert mode[-1] == (4 << 16 | 5 << 24) and "RTL: climbing" in r["sim_err"]  # still AUTO.RTL
+    height = -_series(r, "pos_ned_m")[:, 2] + _series(r, "pad_pos_ned_m")[:, 2]
+    assert height[-1] > 20.0
+
+
 @pytest.mark.parametrize("into_descent_s", [10.0, 22.0])  # 7 m and 0.5 m above the pad
 def test_sigkill_mid_descent_leaves_the_autopilot_to_its_failsafe_without_a_deck_strike(tmp_path, into_descent_s):
     """The companion is SIGKILLed just after ``kill_t``; to the simulator it dies at exactly
