@@ -46,14 +46,18 @@ PHASES: tuple[Phase, ...] = tuple(Phase)
 _CODE = {ph: i for i, ph in enumerate(PHASES)}
 
 
-def _codes(*phases: Phase) -> np.ndarray:
-    return np.array([_CODE[p] for p in phases])
+def _mask(*phases: Phase) -> np.ndarray:
+    """A lookup table over the codes: ``_mask(...)[codes]`` is "in one of ``phases``" (B,), a
+    gather (np.isin costs some 20 us a call, which the daemon's tick paid five times)."""
+    m = np.zeros(len(PHASES), dtype=bool)
+    m[[_CODE[p] for p in phases]] = True
+    return m
 
 
-_LIVE = _codes(Phase.CLIMB, Phase.TRACK, Phase.DESCEND, Phase.TOUCHDOWN, Phase.WAVE_OFF)
-_TRACKING = _codes(Phase.TRACK, Phase.DESCEND, Phase.TOUCHDOWN)
-_CLIMBING = _codes(Phase.CLIMB, Phase.WAVE_OFF)
-_PREFLIGHT_TRANSFER_OFF = _codes(Phase.WAIT_LINK, Phase.STREAM, Phase.ENGAGE)
+_LIVE = _mask(Phase.CLIMB, Phase.TRACK, Phase.DESCEND, Phase.TOUCHDOWN, Phase.WAVE_OFF)
+_TRACKING = _mask(Phase.TRACK, Phase.DESCEND, Phase.TOUCHDOWN)
+_CLIMBING = _mask(Phase.CLIMB, Phase.WAVE_OFF)
+_PREFLIGHT_TRANSFER_OFF = _mask(Phase.WAIT_LINK, Phase.STREAM, Phase.ENGAGE)
 
 
 class LandingProcedure:
@@ -94,7 +98,7 @@ class LandingProcedure:
     # -- phase masks ------------------------------------------------------------------------------
     def in_phase(self, *phases: Phase) -> np.ndarray:
         """Members in one of ``phases``, shape (B,)."""
-        return np.isin(self.codes, _codes(*phases))
+        return _mask(*phases)[self.codes]
 
     def set_phase(self, i: int, phase: Phase) -> None:
         """Set member ``i``'s phase without any entry set-up (see :meth:`enter`)."""
@@ -129,7 +133,7 @@ class LandingProcedure:
 
     def live(self, deck_ok: np.ndarray) -> np.ndarray:
         """Members flying on the live deck: a live-deck phase and fresh deck data."""
-        return np.isin(self.codes, _LIVE) & np.asarray(deck_ok, dtype=bool).reshape(self.b)
+        return _LIVE[self.codes] & np.asarray(deck_ok, dtype=bool).reshape(self.b)
 
     def measurement(self, meas: Measurement, deck_ok: np.ndarray) -> tuple[Measurement, np.ndarray]:
         """The controller's measurement (the live pad, or the frozen one) and the live mask."""
@@ -157,14 +161,14 @@ class LandingProcedure:
         c = self.codes
         pos = np.asarray(meas.pos_ned_m, dtype=float).reshape(b, 3)
         pad = np.asarray(meas.pad_pos_ned_m, dtype=float).reshape(b, 3)
-        track = np.isin(c, _TRACKING) & ~np.isnan(self.track_t0)
-        climb = np.isin(c, _CLIMBING) & ~np.isnan(self.climb[:, 0])
+        track = _TRACKING[c] & ~np.isnan(self.track_t0)
+        climb = _CLIMBING[c] & ~np.isnan(self.climb[:, 0])
         hold = c == _CODE[Phase.HOLD]
         other = ~(track | climb | hold)
         # the lateral transfer; over the pad (t - t0 >= T): no offset any more
         over = ~np.isnan(self.transfer_t0) & (t - self.transfer_t0 >= self.transfer_dur)
         self.transfer_t0 = np.where(over, np.nan, self.transfer_t0)
-        has_tr = ~np.isnan(self.transfer_t0) & ~np.isin(c, _PREFLIGHT_TRANSFER_OFF)
+        has_tr = ~np.isnan(self.transfer_t0) & ~_PREFLIGHT_TRANSFER_OFF[c]
         off = np.zeros((b, 2))
         off_v = np.zeros((b, 2))
         off_a = np.zeros((b, 2))
@@ -254,7 +258,7 @@ class LandingProcedure:
             contact = (self._rel_h_f <= p.touchdown_height_m) & (self._push_f >= p.touchdown_force_m_s2)
         self.contact_s = np.where(contact, self.contact_s + dt, 0.0)
         self.v_excess_s = np.where(desc & (v > 1.0 + p.wave_off_v_margin), self.v_excess_s + dt, 0.0)
-        climbing = np.isin(c, _CLIMBING) & ~np.isnan(self.climb[:, 0])
+        climbing = _CLIMBING[c] & ~np.isnan(self.climb[:, 0])
         if climbing.any():
             tc = t - self.climb[:, 0]
             dur = self.climb[:, 1]
