@@ -314,14 +314,15 @@ class Daemon:
         (every answer takes effect at t = 0), and the set-up runs there to its end."""
         return self._frame_driven and self._last_setpoint is None
 
-    def _elapsed(self, wall0: float, tel0: float) -> float:
+    def _elapsed(self, wall0: float, tel0: float, now: float | None = None) -> float:
         """Time since (wall0, tel0): the larger of the wall and the telemetry clock's, so that the
         task's waits (mode and arming shown in HEARTBEAT, retry back-off, idle before the disarm)
         run on the vehicle's time when a lockstep simulation runs faster than the wall clock, and
         on the wall clock when the telemetry stands still. ``time_source: telemetry``: the
-        telemetry clock's, the wall clock only as the guard (:data:`WALL_GUARD_FACTOR`)."""
-        wall = self.clock() - wall0
-        if not self.link.position:
+        telemetry clock's, the wall clock only as the guard (:data:`WALL_GUARD_FACTOR`); while the
+        simulator holds its world at t = 0, the wall clock's (the only one that runs)."""
+        wall = (self.clock() if now is None else now) - wall0
+        if not self.link.position or self._world_held:
             return wall
         tel = self.link.telemetry_s - tel0
         if self._frame_driven:
@@ -676,15 +677,12 @@ class Daemon:
         )
 
     def _setup_elapsed(self, now: float) -> float:
-        """Time since the first HEARTBEAT (the set-up deadline's clock: wall, or with
-        ``time_source: telemetry`` the telemetry clock with the wall clock as the guard)."""
+        """Time since the first HEARTBEAT (the set-up deadline's clock, as :meth:`_elapsed`)."""
         if self._first_hb_wall is None:
             return 0.0
-        wall = now - self._first_hb_wall
-        if not self._frame_driven or self._world_held:
-            return wall
-        tel = self.link.telemetry_s - (self._first_hb_tel or 0.0)
-        return max(tel, wall / WALL_GUARD_FACTOR)
+        if not self._frame_driven:
+            return now - self._first_hb_wall  # the wall clock: the telemetry may not flow yet
+        return self._elapsed(self._first_hb_wall, self._first_hb_tel or 0.0, now)
 
     def _link_ok(self, now: float) -> bool:
         """A message from the autopilot within ``heartbeat_timeout_s`` (wall); while the companion
