@@ -84,6 +84,7 @@ class LandingProcedure:
         self.transfer_off0 = np.zeros((b, 2))
         self.track_t0 = np.full(b, np.nan)
         self.track_duration = np.full(b, float(profile.track_duration_s))
+        self._descent: refs.LandingDescent | None = None  # eq. 33 + sink for track_duration, built once
         self.attraction_s = np.zeros(b)
         self.invalid_s = np.zeros(b)
         self.contact_s = np.zeros(b)
@@ -183,10 +184,7 @@ class LandingProcedure:
         hr = np.zeros(b)
         ha = np.zeros(b)
         if track.any():
-            s = refs.landing_descent(np.where(track, t - self.track_t0, 0.0), p.hover_height_m, p.final_height_m,
-                                     self.track_duration, p.descent_duration_s,
-                                     p.pad_above_deck_m + p.final_sink_height_m, p.final_sink_rate_m_s,
-                                     p.final_sink_accel_m_s2)
+            s = self._landing_descent()(np.where(track, t - self.track_t0, 0.0))
             h, hr, ha = (np.where(track, s.height_m, h), np.where(track, s.rate_m_s, hr),
                          np.where(track, s.accel_m_s2, ha))
         if climb.any():
@@ -293,6 +291,7 @@ class LandingProcedure:
             # the descent waits for the lateral transfer to end (over the pad) and settle
             left = float(self.transfer_t0[i] + self.transfer_dur[i] - t) if not math.isnan(self.transfer_t0[i]) else 0.0
             self.track_duration[i] = max(base, left + p.transfer_settle_s) if left > 0.0 else base
+            self._descent = None  # its t0 may have changed
             e0 = np.nan_to_num(self.track_error(i, meas), nan=0.0)
             self.attraction_s[i] = float(controller.monitor.attraction_time_s(e0))
         elif phase is Phase.WAVE_OFF:
@@ -306,6 +305,16 @@ class LandingProcedure:
             self.track_t0[i] = np.nan
             self.climb[i] = np.nan
             self.transfer_t0[i] = np.nan
+
+    def _landing_descent(self) -> refs.LandingDescent:
+        """The descent reference of every member (eq. 33 with t0 = its tracking time, then the
+        sink), built when a member enters TRACK and evaluated at every tick."""
+        if self._descent is None:
+            p = self.p
+            self._descent = refs.LandingDescent(p.hover_height_m, p.final_height_m, self.track_duration.copy(),
+                                                p.descent_duration_s, p.pad_above_deck_m + p.final_sink_height_m,
+                                                p.final_sink_rate_m_s, p.final_sink_accel_m_s2)
+        return self._descent
 
     def track_error(self, i: int, meas: Measurement) -> np.ndarray:
         """(e1, e2) of member ``i`` against the descent's start (eq. 33 at t = 0), on the raw deck."""
