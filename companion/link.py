@@ -492,8 +492,22 @@ class TxState(Enum):
     FAILED = "failed"
 
 
+class _Transaction:
+    """What a command and a parameter transaction share: ``done`` and ``ok`` from ``state``."""
+
+    state: TxState
+
+    @property
+    def done(self) -> bool:
+        return self.state is not TxState.PENDING
+
+    @property
+    def ok(self) -> bool:
+        return self.state is TxState.DONE
+
+
 @dataclass
-class CommandTransaction:
+class CommandTransaction(_Transaction):
     """A COMMAND_LONG until its COMMAND_ACK: resent on timeout (``confirmation`` counts up), done
     on MAV_RESULT_ACCEPTED, failed on any other result or after the last attempt."""
 
@@ -509,17 +523,9 @@ class CommandTransaction:
     error: str = ""
     on_done: Callable[[CommandTransaction], None] | None = None
 
-    @property
-    def done(self) -> bool:
-        return self.state is not TxState.PENDING
-
-    @property
-    def ok(self) -> bool:
-        return self.state is TxState.DONE
-
 
 @dataclass
-class ParamTransaction:
+class ParamTransaction(_Transaction):
     """PARAM_REQUEST_READ (``value`` None) or PARAM_SET (``value`` set) until a matching PARAM_VALUE;
     a set is done only when the PARAM_VALUE echoes the value (set-and-verify)."""
 
@@ -534,14 +540,6 @@ class ParamTransaction:
     result: float | None = None
     result_type: int | None = None
     error: str = ""
-
-    @property
-    def done(self) -> bool:
-        return self.state is not TxState.PENDING
-
-    @property
-    def ok(self) -> bool:
-        return self.state is TxState.DONE
 
 
 def decode_param_value(value: float, param_type: int, kind: AutopilotKind | None) -> float:
