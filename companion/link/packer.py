@@ -1,0 +1,37 @@
+"""SET_ATTITUDE_TARGET packed straight into a MAVLink 2 frame: the setpoint's fast path."""
+
+from __future__ import annotations
+
+import struct
+from typing import Any
+
+
+class SetpointPacker:
+    """SET_ATTITUDE_TARGET packed straight into a MAVLink 2 frame (the tick's critical path).
+
+    Byte for byte what pymavlink's ``set_attitude_target_encode`` + ``pack`` produce (checked
+    in tests/companion/test_link.py) without building a message object: header
+    ``FD len 0 0 seq sys comp msgid(3)``, the payload in wire order with its trailing zero bytes
+    stripped, and the X.25 CRC over header and payload plus the message's CRC_EXTRA. Only for
+    unsigned links: with signing on, :meth:`CompanionLink.send_setpoint` uses pymavlink.
+    """
+
+    def __init__(self, mavlink_module: Any):
+        cls = mavlink_module.MAVLink_set_attitude_target_message
+        self._payload = struct.Struct(cls.unpacker.format)
+        self._crc_extra = bytes([cls.crc_extra])
+        self._msgid = int(cls.id)
+        self._x25 = mavlink_module.x25crc
+        self._header = struct.Struct("<BBBBBBBHB")
+
+    def pack(self, mav: Any, time_boot_ms: int, target_system: int, target_component: int, type_mask: int,
+             q: list[float], rates: list[float], thrust: float) -> bytes:
+        payload = self._payload.pack(time_boot_ms, q[0], q[1], q[2], q[3], rates[0], rates[1], rates[2], thrust,
+                                     target_system, target_component, type_mask)
+        payload = payload.rstrip(b"\x00") or payload[:1]
+        head = self._header.pack(0xFD, len(payload), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
+                                 self._msgid & 0xFFFF, self._msgid >> 16)
+        body = head + payload
+        crc = self._x25(body[1:])
+        crc.accumulate(self._crc_extra)
+        return body + struct.pack("<H", crc.crc)

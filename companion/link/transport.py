@@ -1,0 +1,233 @@
+"""One MAVLink connection: send, drain without blocking, the UDP receive path, signing hooks.
+
+:class:`Transport` wraps one injected pymavlink-like connection (``conn.mav.send(msg)``,
+``conn.recv_match(blocking=False)``, ``conn.fd``): it sends, drains without blocking (never
+``recv_match(timeout=0)``, which returns without reading, see ../shared/docs/flight-stacks.md),
+writes every frame in both directions to the telemetry log, counts, and carries the MAVLink 2
+signing hook (:meth:`Transport.enable_signing`).
+"""
+
+from __future__ import annotations
+
+import errno
+import logging
+import socket
+import time
+from collections.abc import Callable, Collection
+from typing import Any
+
+from companion.errors import ConfigError, LinkError
+from companion.link.validate import BAD_DATA_REASONS
+from companion.signing import PX4_UNSIGNED_ALLOWED, SigningMonitor, setup_signing
+
+log = logging.getLogger("companion.link")  # the package's one logger, as before the split
+
+RX_BUDGET_FRAMES = 2000
+"""Most frames one :meth:`Transport.drain` reads (with the time budget of the call)."""
+
+
+class Transport:
+    """One MAVLink connection (injected), with the telemetry log and counters.
+
+    ``conn`` needs ``mav.send(msg)`` (and ``mav`` as the message factory), ``recv_match`` with
+    ``blocking=False``; optional ``fd`` (for select), ``setup_signing``, ``close``.
+    ``tlog``: an object with ``write(frame: bytes)`` (:class:`companion.logs.TlogWriter`).
+    """
+
+    def __init__(self, conn: Any, name: str = "autopilot", tlog: Any = None, max_drain: int = RX_BUDGET_FRAMES):
+        self.conn = conn
+        self.name = name
+        self.tlog = tlog
+        self.max_drain = int(max_drain)
+        self.counters: dict[str, int] = {"rx": 0, "tx": 0, "bad_data": 0, "truncated": 0, "tx_errors": 0,
+                                         "rx_errors": 0, "budget_exhausted": 0}
+        self.bad_data: dict[str, int] = {}
+        """BAD_DATA by reason (``bad_crc``, ``bad_prefix``, ``bad_signature``, ...)."""
+        self.signing: SigningMonitor | None = None
+        self._rxbuf = bytearray(65536)
+
+    @property
+    def mav(self) -> Any:
+        return self.conn.mav
+
+    def fileno(self) -> int | None:
+        fd = getattr(self.conn, "fd", None)
+        return fd if isinstance(fd, int) and fd >= 0 else None
+
+    def send(self, msg: Any) -> bool:
+        """Send (never raises: a write error is counted and logged once per kind)."""
+        try:
+            self.conn.mav.send(msg)
+        except Exception as exc:  # noqa: BLE001 - a socket / device error must not stop the loop
+            self.counters["tx_errors"] += 1
+            if self.counters["tx_errors"] == 1:
+                log.warning("%s: send failed: %s", self.name, exc)
+            return False
+        self.counters["tx"] += 1
+        if self.tlog is not None:
+            try:
+                self.tlog.write(msg.get_msgbuf())
+            except Exception:  # noqa: BLE001
+                pass
+        return True
+
+    def _udp_socket(self) -> socket.socket | None:
+        """The socket of a pymavlink UDP connection (``mavudp``), for the fast receive path."""
+        port = getattr(self.conn, "port", None)
+        if isinstance(port, socket.socket) and port.type == socket.SOCK_DGRAM and hasattr(self.conn, "clients"):
+            return port
+        return None
+
+    def _recv_udp(self, sock: socket.socket) -> list[Any] | None:
+        """One datagram parsed straight with ``conn.mav.parse_buffer`` (pymavlink's mavutil layer
+        adds some 20 us a message of bookkeeping the companion does not use); a ``udpin:``
+        connection learns its peers here, as ``mavudp.recv`` does. None when nothing is waiting."""
+        try:
+            n, addr = sock.recvfrom_into(self._rxbuf)
+            data = bytes(memoryview(self._rxbuf)[:n])
+        except (BlockingIOError, InterruptedError):
+            return None
+        except OSError as exc:
+            if exc.errno in (errno.EAGAIN, errno.EWOULDBLOCK, errno.ECONNREFUSED):
+                return None
+            raise
+        conn = self.conn
+        if getattr(conn, "udp_server", False):
+            conn.clients.add(addr)
+            conn.clients_last_alive[addr] = time.time()
+        mav = conn.mav
+        msgs = mav.parse_buffer(data) or []
+        # A UDP datagram carries whole frames: bytes left in the parser at its end are a truncated
+        # frame (or garbage whose length field runs past the datagram). Drop them here so that
+        # they cannot swallow the frames of the next datagram.
+        if len(mav.buf) - mav.buf_index > 0:
+            self.counters["truncated"] += 1
+            self.counters["bad_data"] += 1
+            mav.buf = bytearray()
+            mav.buf_index = 0
+            mav.expected_length = 8  # pymavlink's initial HEADER_LEN_V1 + 2
+        return msgs
+
+    def send_raw(self, frame: bytes) -> bool:
+        """Write a frame packed here (:class:`SetpointPacker`), keeping pymavlink's sequence count."""
+        mav = self.conn.mav
+        try:
+            self.conn.write(frame)
+        except Exception as exc:  # noqa: BLE001
+            self.counters["tx_errors"] += 1
+            if self.counters["tx_errors"] == 1:
+                log.warning("%s: send failed: %s", self.name, exc)
+            return False
+        mav.seq = (mav.seq + 1) % 256
+        mav.total_packets_sent += 1
+        mav.total_bytes_sent += len(frame)
+        self.counters["tx"] += 1
+        if self.tlog is not None:
+            try:
+                self.tlog.write(frame)
+            except Exception:  # noqa: BLE001
+                pass
+        return True
+
+    def drain(self, deadline_s: float | None = None) -> list[Any]:
+        """The messages available now, BAD_DATA dropped and counted by reason.
+
+        Reads at most ``max_drain`` frames, and stops at ``deadline_s`` (``time.monotonic``) if
+        given: the budget that keeps a flood from stalling the control loop (what is left stays
+        in the socket for the next call; counted as ``budget_exhausted``).
+        """
+        out: list[Any] = []
+        sock = self._udp_socket()
+        pending: list[Any] = []
+        n = 0
+        while True:
+            # between datagrams only (a datagram's frames are parsed together)
+            if not pending and (n >= self.max_drain or (deadline_s is not None and n
+                                                        and time.monotonic() >= deadline_s)):
+                self.counters["budget_exhausted"] += 1
+                break
+            try:
+                if sock is not None:
+                    if not pending:
+                        got = self._recv_udp(sock)
+                        if got is None:
+                            break
+                        pending = got
+                        if not pending:
+                            n += 1
+                            continue
+                    msg = pending.pop(0)
+                else:
+                    msg = self.conn.recv_match(blocking=False)
+            except Exception as exc:  # noqa: BLE001 - a parser or socket error must not stop the loop
+                self.counters["rx_errors"] += 1
+                if self.counters["rx_errors"] == 1:
+                    log.warning("%s: receive failed: %s", self.name, exc)
+                break
+            if msg is None:
+                break
+            n += 1
+            try:
+                mtype = msg.get_type()
+            except Exception:  # noqa: BLE001
+                self._bad("bad_other")
+                continue
+            if mtype == "BAD_DATA":
+                self._bad(self._bad_reason(msg))
+                continue
+            self.counters["rx"] += 1
+            if self.tlog is not None:
+                try:
+                    self.tlog.write(msg.get_msgbuf())
+                except Exception:  # noqa: BLE001
+                    pass
+            out.append(msg)
+        return out
+
+    def _bad(self, reason: str) -> None:
+        self.counters["bad_data"] += 1
+        n = self.bad_data.get(reason, 0) + 1
+        self.bad_data[reason] = n
+        if n == 1:
+            log.warning("%s: rejected a frame: %s (counted from now on)", self.name, reason)
+
+    @staticmethod
+    def _bad_reason(msg: Any) -> str:
+        text = str(getattr(msg, "reason", ""))
+        for needle, key in BAD_DATA_REASONS:
+            if needle in text:
+                return key
+        return "bad_other"
+
+    def enable_signing(self, secret_key: bytes,
+                       allow_unsigned: Collection[int] | Callable[[Any, int], bool] | None = PX4_UNSIGNED_ALLOWED,
+                       link_id: int = 0) -> SigningMonitor:
+        """MAVLink 2 signing on this connection (:func:`companion.signing.setup_signing`): sign
+        everything sent; accept signed frames with the right key and a fresh timestamp, unsigned
+        ones only for the ids of ``allow_unsigned`` (PX4's rule); count every outcome."""
+        if len(secret_key) != 32:
+            raise ConfigError(f"signing key has {len(secret_key)} bytes (expected 32)")
+        mav = getattr(self.conn, "mav", None)
+        if getattr(mav, "signing", None) is None:
+            raise LinkError(f"{self.name}: this connection does not support MAVLink 2 signing")
+        self.signing = setup_signing(mav, secret_key, link_id, allow_unsigned=allow_unsigned)
+        return self.signing
+
+    def signing_counters(self) -> dict[str, int]:
+        """The signing monitor's counts and pymavlink's own (``{}`` when signing is off)."""
+        sig = getattr(getattr(self.conn, "mav", None), "signing", None)
+        if sig is None or getattr(sig, "secret_key", None) is None:
+            return {}
+        out = {k: int(getattr(sig, k, 0)) for k in ("goodsig_count", "badsig_count", "unsigned_count", "reject_count")}
+        if self.signing is not None:
+            out.update(self.signing.counts)
+            out["rejected"] = self.signing.rejected
+        return out
+
+    def close(self) -> None:
+        close = getattr(self.conn, "close", None)
+        if close is not None:
+            try:
+                close()
+            except Exception:  # noqa: BLE001
+                pass
