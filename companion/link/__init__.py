@@ -1,8 +1,9 @@
 """MAVLink I/O of the companion: the wire contract of ``docs/mavlink.md``, with every wait bounded.
 
-Rooms, each importing only the ones above it:
+Rooms, each importing only rooms listed above it:
 
 * :mod:`~companion.link.protocol`: the MAVLink numbers of the contract.
+* :mod:`~companion.link.config`: :class:`LinkConfig`, the link's identities and timeouts.
 * :mod:`~companion.link.samples`: the typed samples (position, attitude, deck, heartbeat).
 * :mod:`~companion.link.validate`: validators (:func:`parse_local_position`, ...) that turn a
   message into a typed sample or a reason for rejecting it: NaN, infinity and out-of-range values
@@ -15,9 +16,11 @@ Rooms, each importing only the ones above it:
   COMMAND_LONG with retries and the COMMAND_ACK check, PARAM_REQUEST_READ / PARAM_SET ->
   PARAM_VALUE with set-and-verify: non-blocking state machines serviced by
   :meth:`CompanionLink.service`, so the control loop keeps answering telemetry.
+* :mod:`~companion.link.receive`: the hot path: drain, validate, dispatch by source, keep the
+  latest valid samples and their ages; :class:`LinkEvent`.
 * :mod:`~companion.link.health`: rejected input by kind, ``rx_bad`` and every counter.
-* :mod:`~companion.link.config` and :mod:`~companion.link.core`: :class:`LinkConfig` and
-  :class:`CompanionLink`, the companion's side (dispatch, samples, sends, waits).
+* :mod:`~companion.link.core`: :class:`CompanionLink`, the companion's side: the state the
+  three above share, the transports, the sends, :meth:`CompanionLink.service`, the waits.
 
 No I/O happens in constructors: connections are injected, and nothing is sent before the first
 call to :meth:`CompanionLink.service` or a ``send_*`` method. Every name is re-exported here:
@@ -32,8 +35,6 @@ from companion.errors import ConfigError as ConfigError
 from companion.errors import LinkError as LinkError
 from companion.link.config import LinkConfig as LinkConfig
 from companion.link.core import CompanionLink as CompanionLink
-from companion.link.core import LinkEvent as LinkEvent
-from companion.link.core import log as log
 from companion.link.packer import SetpointPacker as SetpointPacker
 from companion.link.protocol import MAV_CMD_COMPONENT_ARM_DISARM as MAV_CMD_COMPONENT_ARM_DISARM
 from companion.link.protocol import MAV_CMD_DO_SET_MODE as MAV_CMD_DO_SET_MODE
@@ -57,6 +58,7 @@ from companion.link.protocol import MSG_COLLISION as MSG_COLLISION
 from companion.link.protocol import MSG_HEARTBEAT as MSG_HEARTBEAT
 from companion.link.protocol import MSG_ID as MSG_ID
 from companion.link.protocol import MSG_RADIO_STATUS as MSG_RADIO_STATUS
+from companion.link.receive import LinkEvent as LinkEvent
 from companion.link.samples import AttitudeSample as AttitudeSample
 from companion.link.samples import DeckSample as DeckSample
 from companion.link.samples import HeartbeatInfo as HeartbeatInfo
@@ -69,6 +71,7 @@ from companion.link.transactions import decode_param_value as decode_param_value
 from companion.link.transactions import encode_param_value as encode_param_value
 from companion.link.transport import RX_BUDGET_FRAMES as RX_BUDGET_FRAMES
 from companion.link.transport import Transport as Transport
+from companion.link.transport import log as log
 from companion.link.validate import BAD_DATA_REASONS as BAD_DATA_REASONS
 from companion.link.validate import MAVLINK1_ACCEPTED_IDS as MAVLINK1_ACCEPTED_IDS
 from companion.link.validate import MAX_POSITION_M as MAX_POSITION_M

@@ -1,0 +1,224 @@
+"""Receive: drain the transports, validate, dispatch by source, keep the latest valid samples.
+
+:class:`ReceiveMixin` is the part of :class:`companion.link.CompanionLink` on the hot path: a
+message from the autopilot (system and component of :class:`LinkConfig`) or the ship becomes a
+sample, a transaction's answer or a :class:`LinkEvent`; a rejected one is counted by kind; MAVLink
+1 frames, ids outside the dialect and other systems' messages are counted and ignored.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from companion.autopilot import MAV_AUTOPILOT_INVALID, AutopilotKind
+from companion.link.samples import AttitudeSample, DeckSample, HeartbeatInfo, PositionSample
+from companion.link.validate import (
+    MAVLINK1_ACCEPTED_IDS,
+    TIME_RESET_BACKWARDS_S,
+    Rejected,
+    parse_attitude_quaternion,
+    parse_heartbeat,
+    parse_local_position,
+    parse_odometry,
+)
+
+if TYPE_CHECKING:
+    from companion.link.config import LinkConfig
+    from companion.link.transport import Transport
+
+log = logging.getLogger("companion.link")  # the package's one logger, as before the split
+
+
+@dataclass
+class LinkEvent:
+    """What :meth:`CompanionLink.poll` reports, in arrival order."""
+
+    kind: str
+    """``position`` (a valid LOCAL_POSITION_NED: a control tick), ``heartbeat`` (the autopilot's
+    first one), ``statustext``."""
+    sample: Any = None
+
+
+class ReceiveMixin:
+    """Receive and the samples' freshness; the state lives on :class:`CompanionLink`."""
+
+    if TYPE_CHECKING:
+        cfg: LinkConfig
+        clock: Callable[[], float]
+        kind: AutopilotKind | None
+        counters: dict[str, int]
+        position: PositionSample | None
+        attitude: AttitudeSample | None
+        deck: DeckSample | None
+        heartbeat: HeartbeatInfo | None
+        ship_heartbeat: HeartbeatInfo | None
+        landed_state: int | None
+        landed_state_rx_s: float | None
+        last_autopilot_rx_s: float | None
+        heartbeat_rx_telemetry_s: float | None
+        status_texts: list[tuple[int, str]]
+        _telemetry_s: float
+
+        @property
+        def transports(self) -> list[Transport]: ...
+
+        def _reject(self, mtype: str, why: str) -> None: ...
+
+        def _on_command_ack(self, msg: Any) -> None: ...
+
+        def _on_param_value(self, msg: Any) -> None: ...
+
+    def poll(self, budget_s: float | None = None) -> list[LinkEvent]:
+        """Drain every transport without blocking, validate, update the samples.
+
+        ``budget_s`` bounds the time spent reading (wall): under a flood the loop reads that much,
+        ticks on what it has, and reads on at its next iteration, so the ticks keep their rate.
+        Returns the events in arrival order; of several LOCAL_POSITION_NED in one drain only the
+        last becomes a ``position`` event (the others are stale: counted as ``ticks_skipped``).
+        """
+        deadline = None if budget_s is None else time.monotonic() + float(budget_s)
+        msgs: list[Any] = []
+        for t in self.transports:
+            msgs.extend(t.drain(deadline))
+        now = self.clock()
+        events: list[LinkEvent] = []
+        last_pos_index = -1
+        for msg in msgs:
+            ev = self._dispatch(msg, now)
+            if ev is not None:
+                if ev.kind == "position":
+                    if last_pos_index >= 0:
+                        events[last_pos_index] = LinkEvent("skipped")
+                        self.counters["ticks_skipped"] += 1
+                    last_pos_index = len(events)
+                events.append(ev)
+        return [e for e in events if e.kind != "skipped"]
+
+    def _dispatch(self, msg: Any, now: float) -> LinkEvent | None:
+        try:
+            mtype = msg.get_type()
+            src_sys = msg.get_srcSystem()
+            src_comp = msg.get_srcComponent()
+        except Exception:  # noqa: BLE001
+            self._reject("?", "malformed")
+            return None
+        if mtype.startswith("UNKNOWN"):
+            # an id outside the dialect (pymavlink cannot check its CRC): counted, ignored
+            self.counters["unknown_id"] += 1
+            return None
+        buf = getattr(msg, "_msgbuf", None)
+        if buf and buf[0] == 0xFE and msg.get_msgId() not in MAVLINK1_ACCEPTED_IDS:
+            self.counters["mavlink1"] += 1
+            if self.counters["mavlink1"] == 1:
+                log.warning("rejected a MAVLink 1 %s from system %s (counted from now on): the "
+                            "contract is MAVLink 2, set the autopilot's link to MAVLink 2", mtype, src_sys)
+            return None
+        cfg = self.cfg
+        try:
+            if src_sys == cfg.vehicle_system_id and src_comp == cfg.autopilot_component_id:
+                self.last_autopilot_rx_s = now
+                return self._from_autopilot(mtype, msg, now)
+            if src_sys == cfg.ship_system_id:
+                return self._from_ship(mtype, msg, now)
+        except Rejected as r:
+            self._reject(mtype, str(r))
+            return None
+        except (AttributeError, TypeError, ValueError, OverflowError):
+            self._reject(mtype, "malformed")
+            return None
+        if src_sys == cfg.vehicle_system_id and src_comp == cfg.companion_component_id:
+            return None  # our own echo (a loopback or a router)
+        self.counters["foreign"] += 1
+        return None
+
+    def _from_autopilot(self, mtype: str, msg: Any, now: float) -> LinkEvent | None:
+        if mtype == "LOCAL_POSITION_NED":
+            s = parse_local_position(msg, now)
+            if self.position is not None:
+                dt_ms = s.time_boot_ms - self.position.time_boot_ms
+                if dt_ms <= 0 and -dt_ms < TIME_RESET_BACKWARDS_S * 1e3:
+                    raise Rejected("stale_time")
+            self.position = s
+            self._telemetry_s = s.time_s
+            return LinkEvent("position", s)
+        if mtype == "ATTITUDE_QUATERNION":
+            self.attitude = parse_attitude_quaternion(msg, now)
+            return None
+        if mtype == "HEARTBEAT":
+            hb = parse_heartbeat(msg, now)
+            if hb.autopilot == MAV_AUTOPILOT_INVALID:
+                raise Rejected("not_an_autopilot")
+            first = self.heartbeat is None
+            self.heartbeat = hb
+            self.heartbeat_rx_telemetry_s = self._telemetry_s
+            detected = hb.kind
+            if self.cfg.forced_kind is None:
+                if detected is not None and self.kind is None:
+                    self.kind = detected
+            elif detected is not None and detected is not self.cfg.forced_kind and first:
+                log.warning("autopilot reports %s but %s was forced", detected.value, self.cfg.forced_kind.value)
+            return LinkEvent("heartbeat", hb) if first else None
+        if mtype == "EXTENDED_SYS_STATE":
+            ls = int(msg.landed_state)
+            if not 0 <= ls <= 4:
+                raise Rejected("out_of_range")
+            self.landed_state = ls
+            self.landed_state_rx_s = now
+            return None
+        if mtype == "COMMAND_ACK":
+            self._on_command_ack(msg)
+            return None
+        if mtype == "PARAM_VALUE":
+            self._on_param_value(msg)
+            return None
+        if mtype == "STATUSTEXT":
+            text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode("utf-8", "replace")
+            text = text.rstrip("\x00")
+            self.status_texts.append((int(msg.severity), text))
+            del self.status_texts[:-100]
+            log.info("autopilot: %s", text)
+            return LinkEvent("statustext", (int(msg.severity), text))
+        return None
+
+    def _from_ship(self, mtype: str, msg: Any, now: float) -> LinkEvent | None:
+        if mtype == "ODOMETRY":
+            s = parse_odometry(msg, now, self._telemetry_s)
+            if self.deck is not None and s.time_usec < self.deck.time_usec and \
+                    self.deck.time_usec - s.time_usec < TIME_RESET_BACKWARDS_S * 1e6:
+                raise Rejected("stale_time")
+            self.deck = s
+            return None
+        if mtype == "HEARTBEAT":
+            self.ship_heartbeat = parse_heartbeat(msg, now)
+            return None
+        return None
+
+    # -- freshness -----------------------------------------------------------------------------
+
+    @property
+    def telemetry_s(self) -> float:
+        """The autopilot's telemetry clock: the latest LOCAL_POSITION_NED time (s)."""
+        return self._telemetry_s
+
+    def autopilot_age_s(self, now: float | None = None) -> float:
+        """Wall seconds since any message from the autopilot (inf before the first)."""
+        if self.last_autopilot_rx_s is None:
+            return math.inf
+        return (self.clock() if now is None else now) - self.last_autopilot_rx_s
+
+    def deck_age_s(self) -> float:
+        """Telemetry-clock seconds since the latest valid deck sample arrived (inf if none)."""
+        if self.deck is None:
+            return math.inf
+        return max(0.0, self._telemetry_s - self.deck.rx_telemetry_s)
+
+    def attitude_age_s(self) -> float:
+        """Telemetry-clock age of the attitude relative to the latest position (inf if none)."""
+        if self.attitude is None or self.position is None:
+            return math.inf
+        return abs(self.position.time_boot_ms - self.attitude.time_boot_ms) * 1e-3
