@@ -294,7 +294,7 @@ def test_controller_option_selects_the_pid_baseline_and_keeps_it_on_reconfigure(
     cfg = DaemonConfig(load_profile(), load_vehicle(), load_gain_file(default_gain_file_path()), controller="pid")
     d = Daemon(cfg, link, None, clock=clock)
     assert isinstance(d.controller, PIDLandingController)
-    d._configure(AutopilotKind.ARDUPILOT, 0.4, "MOT_THST_HOVER")  # noqa: SLF001 - what setup does
+    d.configure(AutopilotKind.ARDUPILOT, 0.4, "MOT_THST_HOVER")  # what setup does
     assert isinstance(d.controller, PIDLandingController) and d.thrust_map.hover_thrust == 0.4
     ie = Daemon(dataclasses.replace(cfg, controller="ie"), link, None, clock=clock)
     assert type(ie.controller).__name__ == "LandingController"

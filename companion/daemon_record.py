@@ -1,0 +1,204 @@
+"""What the daemon records: the run's identity in ``run.json`` at the start, a row of
+``ticks.csv`` per tick, and the periodic health report.
+
+Health (``docs/safety.md``): every rejected input is counted
+(:meth:`companion.link.CompanionLink.rejections`) and reported every ``health_period_s``
+(NAMED_VALUE_INT ``rx_bad``, a STATUSTEXT and a log line when it grew, and ``run.json``
+rewritten, so that a crash leaves the counters).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from typing import TYPE_CHECKING, Any, Protocol
+
+import numpy as np
+
+from companion import frames
+from companion.link import MAV_SEVERITY_WARNING
+
+if TYPE_CHECKING:
+    from companion.control.law import Command, LandingController, Reference
+    from companion.control.thrust import ThrustMapping
+    from companion.daemon_config import ExitCode
+    from companion.link import CompanionLink, DeckSample, PositionSample
+    from companion.logs import RunLogs
+    from companion.statemachine import Phase
+
+log = logging.getLogger("companion.daemon")
+"""The daemon's log (``companion.log`` names the logger on every line)."""
+
+
+def record_identity(logs: RunLogs | None, gains: Any, identity: dict[str, Any]) -> None:
+    """``run.json`` at the start: the gain set's k and impulse bound, and the run's identity."""
+    if logs is None:
+        return
+    g = gains
+    logs.record_run(
+        started_wall=time.time(), k=[float(v) for v in g.k], impulse_bound_n_s=float(g.impulse_bound_n_s),
+        gains_sha256=getattr(g, "sha256", ""), **identity)
+
+
+def reference_values(ref: Reference | None) -> dict[str, float]:
+    """The reference's columns of ``ticks.csv`` (none before the first reference)."""
+    if ref is None:
+        return {}
+    return {"ref_h_m": float(ref.height_m), "ref_rate_m_s": float(ref.height_rate_m_s),
+            "ref_accel_m_s2": float(ref.height_accel_m_s2)}
+
+
+def record_tick(logs: RunLogs | None, link: CompanionLink, t: float, pos: PositionSample, cmd: Command | None,
+                valid: bool, latency_us: float, phase: str, attempt: int, idle: bool, ref: Reference | None,
+                yaw_hold: float | None) -> None:
+    """A row of ``ticks.csv``: the telemetry, the deck, the attitude, and (when the law ran) its
+    command and reference. ``idle``: a touchdown tick, whose law output is not flown."""
+    if logs is None or logs.ticks is None:
+        return
+    row: dict[str, Any] = {"t_s": t, "time_boot_ms": pos.time_boot_ms, "phase": phase,
+                           "attempt": attempt, "valid": valid, "latency_us": latency_us,
+                           "deck_age_s": link.deck_age_s(),
+                           "x_m": float(pos.pos_ned_m[0]), "y_m": float(pos.pos_ned_m[1]), "z_m": float(pos.pos_ned_m[2]),
+                           "vx_m_s": float(pos.vel_ned_m_s[0]), "vy_m_s": float(pos.vel_ned_m_s[1]),
+                           "vz_m_s": float(pos.vel_ned_m_s[2]), "h_m": -float(pos.pos_ned_m[2])}
+    deck = link.deck
+    if deck is not None:
+        row.update(pad_x_m=float(deck.pos_ned_m[0]), pad_y_m=float(deck.pos_ned_m[1]),
+                   pad_z_m=float(deck.pos_ned_m[2]), pad_vz_m_s=float(deck.vel_ned_m_s[2]))
+    att = link.attitude
+    if att is not None:
+        r, pch, y = frames.euler_from_quat(att.q_ned_to_frd)
+        row.update(roll_deg=math.degrees(r), pitch_deg=math.degrees(pch), yaw_deg=math.degrees(y))
+    if cmd is not None:
+        q = cmd.q_ned_to_frd
+        rates = cmd.body_rates_frd_rad_s
+        ref_values = reference_values(ref)
+        row.update(deck_m=float(cmd.deck_m), e1_m=float(cmd.e1_m), e2_m_s=float(cmd.e2_m_s),
+                   v_nominal=float(cmd.v_nominal), v_noise=float(cmd.v_noise), u_m_s2=float(cmd.u_m_s2),
+                   thrust_n=float(cmd.thrust_n), thrust=float(cmd.thrust),
+                   q_w=float(q[0]), q_x=float(q[1]), q_y=float(q[2]), q_z=float(q[3]),
+                   roll_sp_deg=math.degrees(float(cmd.roll_sp_rad)), pitch_sp_deg=math.degrees(float(cmd.pitch_sp_rad)),
+                   yaw_sp_deg=math.degrees(yaw_hold or 0.0),
+                   rate_x=float(rates[0]), rate_y=float(rates[1]), rate_z=float(rates[2]),
+                   lat_err_n_m=float(cmd.lateral_error_ned_m[0]), lat_err_e_m=float(cmd.lateral_error_ned_m[1]),
+                   wind_est_n_m_s2=float(cmd.wind_estimate_ned_m_s2[0]),
+                   wind_est_e_m_s2=float(cmd.wind_estimate_ned_m_s2[1]),
+                   # an idle (touchdown) tick's law output is not flown: no saturation to report
+                   tilt_limited=bool(cmd.tilt_limited) and not idle,
+                   thrust_saturated=bool(cmd.thrust_saturated) and not idle,
+                   thrust_clipped=bool(cmd.thrust_clipped) and not idle, **ref_values)
+    logs.ticks.write(row)
+
+
+def touchdown_record(t: float, pos: PositionSample, deck: DeckSample | None, cmd: Command, live: bool,
+                     gear_height_m: float) -> dict[str, float] | None:
+    """The touchdown for ``run.json`` when the feet (``gear_height_m``) are at the live deck."""
+    rel_h = math.inf
+    if live and deck is not None:
+        rel_h = float(deck.pos_ned_m[2] - pos.pos_ned_m[2])
+    if not rel_h <= gear_height_m + 0.02:
+        return None
+    rel_v = float(deck.vel_ned_m_s[2] - pos.vel_ned_m_s[2]) if deck is not None else math.nan
+    return {"t_s": t, "e1_m": float(cmd.e1_m), "e2_m_s": float(cmd.e2_m_s), "rel_speed_m_s": rel_v,
+            "lateral_error_m": float(np.hypot(*cmd.lateral_error_ned_m)), "v_noise": float(cmd.v_noise)}
+
+
+class OutcomeHost(Protocol):
+    """The daemon as ``run.json``'s outcome sees it (read only)."""
+
+    @property
+    def logs(self) -> RunLogs | None: ...
+    @property
+    def link(self) -> CompanionLink: ...
+    @property
+    def phase(self) -> Phase: ...
+    @property
+    def phase_reason(self) -> str: ...
+    @property
+    def stop_reason(self) -> str: ...
+    @property
+    def exit_code(self) -> ExitCode | None: ...
+    @property
+    def transitions(self) -> list[tuple[float, str, str, str]]: ...
+    @property
+    def ticks(self) -> int: ...
+    @property
+    def tick_errors(self) -> int: ...
+    @property
+    def attempts(self) -> int: ...
+    @property
+    def touchdown(self) -> dict[str, float] | None: ...
+    @property
+    def thrust_map(self) -> ThrustMapping: ...
+    @property
+    def controller(self) -> LandingController: ...
+    @property
+    def attraction_s(self) -> float: ...
+    @property
+    def link_losses(self) -> int: ...
+    @property
+    def resumes(self) -> int: ...
+    @property
+    def setpoint_timeout(self) -> dict[str, Any]: ...
+    @property
+    def offboard_loss(self) -> dict[str, Any]: ...
+    @property
+    def health_reports(self) -> int: ...
+
+
+def record_outcome(d: OutcomeHost) -> None:
+    """``run.json`` at the end: the outcome, the counters, and what the set-up left in place."""
+    if d.logs is None:
+        return
+    d.logs.record_run(
+        ended_wall=time.time(), phase=d.phase.value, reason=d.phase_reason, stop_reason=d.stop_reason,
+        exit_code=int(d.exit_code or 0), transitions=d.transitions, ticks=d.ticks,
+        tick_errors=d.tick_errors, attempts=d.attempts, touchdown=d.touchdown,
+        autopilot=d.thrust_map.kind.value, hover_thrust=d.thrust_map.hover_thrust,
+        hover_source=d.thrust_map.hover_source, controller=d.controller.counters.as_dict(),
+        link=d.link.health(), attraction_time_s=d.attraction_s, rx_bad=d.link.rx_bad(),
+        rejections=d.link.rejections(), link_losses=d.link_losses, resumes=d.resumes,
+        setpoint_timeout=d.setpoint_timeout, offboard_loss=d.offboard_loss,
+        health_reports=d.health_reports)
+
+
+class HealthReport:
+    """The periodic health report: :meth:`due` at every loop pass, :meth:`send` when it is."""
+
+    def __init__(self) -> None:
+        self.next_wall: float | None = None
+        self.last: dict[str, int] = {}
+        self.reports = 0
+
+    def due(self, now: float, period_s: float) -> bool:
+        """Every ``period_s`` of wall time, the first one period after the first call."""
+        if self.next_wall is None:
+            self.next_wall = now + period_s
+            return False
+        if now < self.next_wall:
+            return False
+        self.next_wall = now + period_s
+        self.reports += 1
+        return True
+
+    def send(self, link: CompanionLink, logs: RunLogs | None, state: dict[str, Any]) -> None:
+        """NAMED_VALUE_INT ``rx_bad`` (the total of rejected input), and when it grew a STATUSTEXT
+        ``rx_bad +N: <kind> <count> ...`` and a log line with every kind; ``run.json`` is
+        rewritten with the counters (``health``: ``state``, then the link's)."""
+        rej = link.rejections()
+        total = sum(rej.values())
+        pos = link.position
+        link.send_named_value_int(pos.time_boot_ms if pos is not None else 0, "rx_bad", total)
+        new = {k: v - self.last.get(k, 0) for k, v in rej.items() if v > self.last.get(k, 0)}
+        self.last = dict(rej)
+        if new:
+            kinds = sorted(new.items(), key=lambda kv: (-kv[1], kv[0]))
+            link.send_statustext(f"rx_bad +{sum(new.values())}: " + " ".join(f"{k} {v}" for k, v in kinds),
+                                 MAV_SEVERITY_WARNING)
+            log.warning("health: rx_bad %d (+%d since the last report): %s", total, sum(new.values()),
+                        ", ".join(f"{k} {v}" for k, v in sorted(rej.items())))
+        if logs is not None:
+            logs.record_run(health={**state, "rx_bad": total, "rejections": rej, "link": link.health()})
+            if logs.tlog is not None:
+                logs.tlog.flush()
