@@ -4,8 +4,12 @@ latency on UDP loopback against the real ``companion`` process.
     python tools/bench_companion.py                 # both, default sizes
     python tools/bench_companion.py --ticks 20000 --latency-seconds 30
     python tools/bench_companion.py --skip-latency
+    python tools/bench_companion.py --repeats 3 --latency-seconds 10 --landing-seconds 30
 
 Targets (issue 6): control computation median < 100 us per tick; latency p99 < 1 ms.
+Targets (issue 15, as ratios to a reference measured in the same run, so that a loaded machine
+moves both): latency p99 <= 3x and median <= 2x a bare pymavlink echo; the companion process
+in a real-time landing <= 5 % of one core.
 
 1. **Control**: :meth:`companion.control.law.LandingController.update` with batch shape ``()``
    (the daemon's), on varied inputs; also a batch of 500 (the campaign's) per call.
@@ -140,17 +144,70 @@ class FakePx4:
         return echoed
 
 
-def bench_latency(seconds: float, rate_hz: float) -> dict[str, float]:
+ECHO_SRC = r"""
+import socket, sys
+from companion.mav import mavlink2
+port = int(sys.argv[1])
+sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+sock.bind(("127.0.0.1", port))
+mav = mavlink2.MAVLink(None, srcSystem=255, srcComponent=191)
+mav.robust_parsing = True
+LPN = mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+q, rates = [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+while True:
+    data, addr = sock.recvfrom(65535)
+    for m in mav.parse_buffer(data) or []:
+        if m.get_msgId() == LPN:
+            out = mav.set_attitude_target_encode(m.time_boot_ms, 1, 1, 7, q, 0.0, 0.0, 0.0, 0.5)
+            sock.sendto(out.pack(mav), addr)
+"""
+"""The reference: a bare pymavlink echo (run as ``python -c ECHO_SRC PORT``)."""
+
+
+def _proc_cpu_s(pid: int) -> float:
+    """user + sys CPU seconds of a process (Linux ``/proc/<pid>/stat``), NaN elsewhere."""
+    try:
+        f = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+        return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return math.nan
+
+
+def _proc_rss_mb(pid: int) -> float:
+    try:
+        for line in open(f"/proc/{pid}/status"):
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    except (OSError, ValueError):
+        pass
+    return math.nan
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    proc.terminate()
+    try:
+        proc.wait(10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait(5)
+
+
+def bench_latency(seconds: float, rate_hz: float, target: str = "companion") -> dict[str, float]:
+    """Loopback latency (and the target's CPU) against ``companion`` or the bare ``echo``."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     fake = FakePx4(port)
     logdir = tempfile.mkdtemp(prefix="bench_companion_")
-    proc = subprocess.Popen([sys.executable, "-m", "companion", "--autopilot", f"udpin:127.0.0.1:{port}",
-                             "--log", logdir, "--link-timeout", "10"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    if target == "echo":
+        cmd = [sys.executable, "-c", ECHO_SRC, str(port)]
+    else:
+        cmd = [sys.executable, "-m", "companion", "--autopilot", f"udpin:127.0.0.1:{port}",
+               "--log", logdir, "--link-timeout", "10"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     sent: dict[int, float] = {}
     lat: list[float] = []
+    cpu0 = wall0 = math.nan
     try:
         time.sleep(0.5)  # the companion binds its socket
         period = 1.0 / rate_hz
@@ -158,7 +215,8 @@ def bench_latency(seconds: float, rate_hz: float) -> dict[str, float]:
         next_frame = t_start
         next_hb = t_start
         k = 0
-        while time.perf_counter() - t_start < seconds + 2.0:
+        t_first = math.inf  # the first setpoint back: the set-up is over; measure from 1 s later
+        while time.perf_counter() - min(t_first, t_start + 60.0) < seconds + 1.0:
             now = time.perf_counter()
             if now >= next_hb:
                 fake.heartbeat()
@@ -174,22 +232,75 @@ def bench_latency(seconds: float, rate_hz: float) -> dict[str, float]:
                 t_rx = time.perf_counter()
                 echoed = fake.handle(data, {})
                 if echoed is not None and echoed in sent:
-                    if time.perf_counter() - t_start > 2.0:  # skip the start-up
+                    t_first = min(t_first, t_rx)
+                    if t_rx - t_first > 1.0:  # skip the start-up
                         lat.append(t_rx - sent.pop(echoed))
                     else:
                         sent.pop(echoed)
+            if math.isnan(wall0) and time.perf_counter() - t_first > 1.0:
+                cpu0, wall0 = _proc_cpu_s(proc.pid), time.perf_counter()
+        cpu1, wall1, rss = _proc_cpu_s(proc.pid), time.perf_counter(), _proc_rss_mb(proc.pid)
     finally:
-        proc.terminate()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
+        _stop(proc)
         fake.sock.close()
     a = np.array(lat) * 1e6
     return {"samples": float(a.size), "median_us": float(np.median(a)) if a.size else math.nan,
             "p99_us": float(np.percentile(a, 99)) if a.size else math.nan,
-            "max_us": float(np.max(a)) if a.size else math.nan, "log_dir": logdir}
+            "max_us": float(np.max(a)) if a.size else math.nan, "log_dir": logdir,
+            "cpu_pct": 100.0 * (cpu1 - cpu0) / (wall1 - wall0), "rss_mb": rss,
+            "cpu_per_frame_us": 1e6 * (cpu1 - cpu0) / max(a.size, 1)}
+
+
+def bench_landing(seconds: float, warmup_s: float = 2.0) -> dict[str, float]:
+    """The companion's CPU % of one core and RSS in a real-time landing against sitl-bridge."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    logdir = tempfile.mkdtemp(prefix="bench_companion_rt_")
+    comp = subprocess.Popen([sys.executable, "-m", "companion", "--autopilot", f"udpin:127.0.0.1:{port}",
+                             "--log", logdir, "--link-timeout", "30", "--autopilot-type", "px4",
+                             "--max-time", str(seconds + 120)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    time.sleep(0.5)
+    sim = subprocess.Popen([sys.executable, "-m", "sitl_bridge", "--clock", "realtime", "--url",
+                            f"udpout:127.0.0.1:{port}", "--autopilot-type", "px4", "--seed", "3",
+                            "--sea-state", "paper", "--deck", "sines", "--duration", str(seconds + 120),
+                            "--log-level", "warning"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    ticks_csv = os.path.join(logdir, "ticks.csv")
+    try:
+        t0 = time.perf_counter()
+        while time.perf_counter() - t0 < 60.0 and comp.poll() is None:  # until the companion ticks
+            time.sleep(0.2)
+            try:
+                if os.path.getsize(ticks_csv) > 2000:
+                    break
+            except OSError:
+                pass
+        time.sleep(warmup_s)
+        rows0 = _rows(ticks_csv)
+        cpu0, w0 = _proc_cpu_s(comp.pid), time.perf_counter()
+        sim0 = _proc_cpu_s(sim.pid)
+        rss = []
+        while time.perf_counter() - w0 < seconds and comp.poll() is None:
+            time.sleep(0.5)
+            rss.append(_proc_rss_mb(comp.pid))
+        cpu1, w1, sim1 = _proc_cpu_s(comp.pid), time.perf_counter(), _proc_cpu_s(sim.pid)
+        rows1 = _rows(ticks_csv)
+    finally:
+        _stop(sim)
+        _stop(comp)
+    ticks = max(rows1 - rows0, 1)
+    return {"cpu_pct": 100.0 * (cpu1 - cpu0) / (w1 - w0), "rss_mb": float(np.nanmax(rss)) if rss else math.nan,
+            "sim_cpu_pct": 100.0 * (sim1 - sim0) / (w1 - w0), "tick_hz": ticks / (w1 - w0),
+            "cpu_per_tick_us": 1e6 * (cpu1 - cpu0) / ticks, "log_dir": logdir}
+
+
+def _rows(path: str) -> int:
+    try:
+        with open(path, "rb") as f:
+            return f.read().count(b"\n")
+    except OSError:
+        return 0
 
 
 def _cpu_busy() -> tuple[float, float] | None:
@@ -215,19 +326,55 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--latency-seconds", type=float, default=20.0, help="seconds of 50 Hz loopback traffic [20]")
     ap.add_argument("--rate", type=float, default=50.0, help="telemetry rate of the fake autopilot (Hz) [50]")
     ap.add_argument("--skip-latency", action="store_true")
+    ap.add_argument("--repeats", type=int, default=3, help="echo / companion alternations (medians) [3]")
+    ap.add_argument("--landing-seconds", type=float, default=30.0,
+                    help="wall seconds of the real-time landing (CPU); 0 skips it [30]")
+    ap.add_argument("--skip-control", action="store_true")
     args = ap.parse_args(argv)
+    if args.skip_control:
+        args.ticks = 0
     load0 = _cpu_busy()
-    c = bench_control(args.ticks)
-    print(f"control per tick (batch ()):  median {c['median_us']:7.1f} us   p99 {c['p99_us']:7.1f} us   "
+    c = bench_control(args.ticks) if args.ticks > 0 else None
+    if c is not None:
+        print(f"control per tick (batch ()):  median {c['median_us']:7.1f} us   p99 {c['p99_us']:7.1f} us   "
           f"(target median < 100 us; {_load_since(load0)})")
-    print(f"control per call (batch 500): median {c['batch500_median_us']:7.1f} us "
-          f"({c['batch500_median_us'] / 500:.2f} us per landing)")
+        print(f"control per call (batch 500): median {c['batch500_median_us']:7.1f} us "
+              f"({c['batch500_median_us'] / 500:.2f} us per landing)")
     if not args.skip_latency:
         load0 = _cpu_busy()
-        r = bench_latency(args.latency_seconds, args.rate)
-        print(f"loopback latency LOCAL_POSITION_NED -> SET_ATTITUDE_TARGET: median {r['median_us']:7.1f} us   "
-              f"p99 {r['p99_us']:7.1f} us   max {r['max_us']:7.1f} us   ({int(r['samples'])} frames; "
-              f"target p99 < 1000 us; {_load_since(load0)})")
+        runs: dict[str, list[dict[str, float]]] = {"echo": [], "companion": []}
+        for _ in range(args.repeats):
+            for target in ("echo", "companion"):
+                r = bench_latency(args.latency_seconds, args.rate, target)
+                runs[target].append(r)
+                print(f"  {target:9s} latency median {r['median_us']:7.1f} us  p99 {r['p99_us']:7.1f} us  "
+                      f"max {r['max_us']:8.1f} us  ({int(r['samples'])} frames)  CPU {r['cpu_pct']:5.1f} % "
+                      f"of one core = {r['cpu_per_frame_us']:5.0f} us per frame answered  RSS {r['rss_mb']:5.1f} MB")
+        med = {t: {k: float(np.median([r[k] for r in rs])) for k in ("median_us", "p99_us", "cpu_pct", "rss_mb", "cpu_per_frame_us")}
+               for t, rs in runs.items()}
+        e, cpn = med["echo"], med["companion"]
+        print(f"loopback latency LOCAL_POSITION_NED -> SET_ATTITUDE_TARGET (medians of {args.repeats} runs of "
+              f"{args.latency_seconds:g} s at {args.rate:g} Hz; {_load_since(load0)}):")
+        print(f"  bare pymavlink echo: median {e['median_us']:7.1f} us  p99 {e['p99_us']:7.1f} us  "
+              f"CPU {e['cpu_pct']:.1f} % ({e['cpu_per_frame_us']:.0f} us per frame)  RSS {e['rss_mb']:.0f} MB")
+        print(f"  companion:           median {cpn['median_us']:7.1f} us  p99 {cpn['p99_us']:7.1f} us  "
+              f"CPU {cpn['cpu_pct']:.1f} % ({cpn['cpu_per_frame_us']:.0f} us per frame)  RSS {cpn['rss_mb']:.0f} MB")
+        print(f"  RATIO companion/echo: p99 {cpn['p99_us'] / e['p99_us']:.2f}x (target <= 3)   "
+              f"median {cpn['median_us'] / e['median_us']:.2f}x (target <= 2)   "
+              f"CPU per frame {cpn['cpu_per_frame_us'] / max(e['cpu_per_frame_us'], 1e-9):.1f}x")
+    if args.landing_seconds > 0:
+        load0 = _cpu_busy()
+        ls = [bench_landing(args.landing_seconds) for _ in range(max(1, min(args.repeats, 2)))]
+        m = {k: float(np.median([r[k] for r in ls])) for k in ("cpu_pct", "rss_mb", "sim_cpu_pct", "tick_hz",
+                                                               "cpu_per_tick_us")}
+        print(f"real-time landing ({len(ls)} x {args.landing_seconds:g} s wall, sitl-bridge --clock realtime, "
+              f"logs on; {_load_since(load0)}):")
+        each = ", ".join(f"{r['cpu_pct']:.1f}" for r in ls)
+        print(f"  companion CPU {m['cpu_pct']:.1f} % of one core (runs {each})  RSS {m['rss_mb']:.0f} MB  "
+              f"at {m['tick_hz']:.1f} ticks/s (sitl-bridge {m['sim_cpu_pct']:.0f} %)")
+        print(f"  companion CPU per tick {m['cpu_per_tick_us']:.0f} us -> at 50 Hz "
+              f"{m['cpu_per_tick_us'] * 50e-4:.1f} % of one core (target <= 5; the projection counts when a loaded "
+              f"machine keeps the simulator below real time)")
     return 0
 
 

@@ -10,7 +10,12 @@
    * ``offboard/lockstep``: lockstep with an in-process companion on a :class:`EchoLink` that
      answers every LOCAL_POSITION_NED with a SET_ATTITUDE_TARGET at once (LOCAL_POSITION_NED
      and ATTITUDE_QUATERNION at 50 Hz as the companion requests them, OFFBOARD after 1.5 s):
-     the full handshake without a second process. Target: >= 20x real time.
+     the full handshake without a second process. Target: >= 20x real time (issue 15: >= 50x).
+
+   Each case prints the real-time factor by the wall clock (simulated s / wall s) and by the
+   process's CPU time (simulated s / CPU s of this process, ``time.process_time``): on a loaded
+   machine the wall figure falls with the load, the CPU figure much less. ``--speed-only``
+   skips the real-time jitter runs.
 
 2. **Real-time jitter** for ATTITUDE (100 Hz), LOCAL_POSITION_NED (30 Hz) and the ship's
    ODOMETRY (50 Hz): the median, 99th percentile and maximum of ``|interval - nominal|`` (the
@@ -96,22 +101,45 @@ def bench_speed(sim_s: float, repeats: int) -> dict[str, float]:
         "offboard/lockstep": (["--clock", "lockstep"], "echo"),
     }
     for name, (argv, link) in cases.items():
-        speeds = []
+        load0 = _cpu_busy()
+        speeds, cpu_speeds = [], []
         for _ in range(repeats):
             links = {"autopilot": EchoLink()} if link == "echo" else None
             srv = _server(argv + ["--duration", str(sim_s), "--log-level", "warning"], links)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             stats = srv.run()
-            wall = time.perf_counter() - t0
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
             srv.close()
             speeds.append(sim_s / wall)
+            cpu_speeds.append(sim_s / cpu)
             if link == "echo":
                 assert srv.persona.mode_name == "OFFBOARD", srv.persona.mode_name
                 assert stats["lockstep_timeouts"] == 0, stats
         out[name] = statistics.median(speeds)
-        print(f"{name:20s} speed x{statistics.median(speeds):6.1f} real time "
-              f"(runs: {', '.join(f'{s:.1f}' for s in speeds)})")
+        out[name + " cpu"] = statistics.median(cpu_speeds)
+        target = "  (target >= 50x)" if link == "echo" else ""
+        print(f"{name:20s} real-time factor x{statistics.median(speeds):6.1f} by wall, "
+              f"x{statistics.median(cpu_speeds):6.1f} by CPU time{target} "
+              f"(runs wall: {', '.join(f'{s:.1f}' for s in speeds)}; "
+              f"CPU: {', '.join(f'{s:.1f}' for s in cpu_speeds)}; {_load(load0)})")
     return out
+
+
+def _cpu_busy() -> tuple[float, float] | None:
+    try:
+        f = [float(x) for x in open("/proc/stat").readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    idle = f[3] + (f[4] if len(f) > 4 else 0.0)
+    return sum(f) - idle, sum(f)
+
+
+def _load(start: tuple[float, float] | None) -> str:
+    end = _cpu_busy()
+    if start is None or end is None or end[1] <= start[1]:
+        return "machine load unknown"
+    import os
+    return f"machine busy {100.0 * (end[0] - start[0]) / (end[1] - start[1]):.0f} % of {os.cpu_count()} CPUs"
 
 
 class StampLink(UdpLink):
@@ -218,8 +246,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sim-s", type=float, default=30.0, help="simulated seconds per speed run")
     ap.add_argument("--repeats", type=int, default=3, help="speed runs per case (median)")
     ap.add_argument("--realtime-s", type=float, default=12.0, help="length of the real-time run (s)")
+    ap.add_argument("--speed-only", action="store_true", help="skip the real-time jitter runs")
     args = ap.parse_args(argv)
     bench_speed(args.sim_s, args.repeats)
+    if args.speed_only:
+        return 0
     bench_jitter_sender(args.realtime_s)
     bench_jitter(args.realtime_s)
     return 0
