@@ -66,12 +66,14 @@ def noise_input_matrix(k: ArrayLike, noise_bound: ArrayLike, b: ArrayLike = B_HE
     """The noise input matrix ``B K E`` of eq. 30 (``E = diag(noise_bound)``), shape ``(n, n_e)``."""
     k2 = np.atleast_2d(np.asarray(k, dtype=float))
     e = np.diag(np.asarray(noise_bound, dtype=float).ravel())
-    return np.asarray(b, dtype=float) @ k2 @ e
+    out: Array = np.asarray(b, dtype=float) @ k2 @ e
+    return out
 
 
 def closed_loop(k: ArrayLike, a: ArrayLike = A_HEAVE, b: ArrayLike = B_HEAVE) -> Array:
     """``A + B K`` of eq. 12."""
-    return np.asarray(a, dtype=float) + np.asarray(b, dtype=float) @ np.atleast_2d(np.asarray(k, dtype=float))
+    out: Array = np.asarray(a, dtype=float) + np.asarray(b, dtype=float) @ np.atleast_2d(np.asarray(k, dtype=float))
+    return out
 
 
 def spectral_abscissa(m: ArrayLike) -> float:
@@ -89,7 +91,8 @@ def lyapunov_value(p: ArrayLike, e: ArrayLike) -> Array:
     p = np.asarray(p, dtype=float)
     e = np.asarray(e, dtype=float)
     q = np.linalg.inv(p)
-    return np.einsum("...i,ij,...j->...", e, q, e)
+    out: Array = np.einsum("...i,ij,...j->...", e, q, e)
+    return out
 
 
 def attraction_time_s(p: ArrayLike, e0: ArrayLike, rate_1_s: float, sigma: float = 1.05) -> Array:
@@ -146,7 +149,8 @@ def invariance_lmi(
     a_cl = np.asarray(a_cl, dtype=float)
     p = np.asarray(p, dtype=float)
     ap = a_cl @ p
-    return ap + ap.T + float(sum(taus)) * p + disturbance_gramian(disturbances, taus, p.shape[0])
+    out: Array = ap + ap.T + float(sum(taus)) * p + disturbance_gramian(disturbances, taus, p.shape[0])
+    return out
 
 
 def invariance_lmi_scale(
@@ -197,7 +201,8 @@ def lyapunov_minimal_p(a_cl: ArrayLike, w: ArrayLike, beta: float) -> Array:
     lhs = np.kron(eye, f) + np.kron(f, eye)
     vec = np.linalg.solve(lhs, -np.asarray(w, dtype=float).reshape(-1, order="F"))
     p = vec.reshape(n, n, order="F")
-    return 0.5 * (p + p.T)
+    out: Array = 0.5 * (p + p.T)
+    return out
 
 
 def component_bounds(p: ArrayLike) -> Array:

@@ -26,7 +26,7 @@ Array = NDArray[np.float64]
 IDENTITY_QUAT: Array = np.array([1.0, 0.0, 0.0, 0.0])
 
 
-def _last_axis_stack(parts):
+def _last_axis_stack(parts: tuple[Array, ...]) -> Array:
     """Stack components on a new last axis; plain floats give a (n,) array without 0-d arithmetic
     (keeps one control tick cheap), arrays broadcast and stack."""
     if not any(isinstance(p, np.ndarray) and p.ndim for p in parts):
@@ -41,7 +41,7 @@ def quat_multiply(p: ArrayLike, q: ArrayLike) -> Array:
     q = np.asarray(q, dtype=float)
     pw, px, py, pz = p[..., 0], p[..., 1], p[..., 2], p[..., 3]
     qw, qx, qy, qz = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.stack(
+    out: Array = np.stack(
         [
             pw * qw - px * qx - py * qy - pz * qz,
             pw * qx + px * qw + py * qz - pz * qy,
@@ -50,20 +50,22 @@ def quat_multiply(p: ArrayLike, q: ArrayLike) -> Array:
         ],
         axis=-1,
     )
+    return out
 
 
 def quat_conjugate(q: ArrayLike) -> Array:
     """Conjugate (the inverse, for a unit quaternion)."""
     q = np.asarray(q, dtype=float)
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
+    out: Array = q * np.array([1.0, -1.0, -1.0, -1.0])
+    return out
 
 
 def quat_normalize(q: ArrayLike) -> Array:
     """Unit quaternion with a non-negative scalar part (the canonical one of ``±q``)."""
-    q = np.asarray(q, dtype=float)
-    n = np.linalg.norm(q, axis=-1, keepdims=True)
-    q = q / n
-    return np.where(q[..., :1] < 0.0, -q, q)
+    qa = np.asarray(q, dtype=float)
+    n = np.linalg.norm(qa, axis=-1, keepdims=True)
+    qn: Array = qa / n
+    return np.where(qn[..., :1] < 0.0, -qn, qn)
 
 
 def quat_from_axis_angle(axis: ArrayLike, angle_rad: ArrayLike) -> Array:
@@ -166,13 +168,15 @@ def euler_from_quat(q_ned_to_frd: ArrayLike) -> tuple[Array, Array, Array]:
 def frd_to_ned(q_ned_to_frd: ArrayLike, v_frd: ArrayLike) -> Array:
     """Express a body-FRD vector in NED."""
     r = rotation_frd_to_ned(q_ned_to_frd)
-    return np.einsum("...ij,...j->...i", r, np.asarray(v_frd, dtype=float))
+    out: Array = np.einsum("...ij,...j->...i", r, np.asarray(v_frd, dtype=float))
+    return out
 
 
 def ned_to_frd(q_ned_to_frd: ArrayLike, v_ned: ArrayLike) -> Array:
     """Express a NED vector in body FRD."""
     r = rotation_frd_to_ned(q_ned_to_frd)
-    return np.einsum("...ji,...j->...i", r, np.asarray(v_ned, dtype=float))
+    out: Array = np.einsum("...ji,...j->...i", r, np.asarray(v_ned, dtype=float))
+    return out
 
 
 def quat_derivative(q_ned_to_frd: ArrayLike, omega_frd_rad_s: ArrayLike) -> Array:
@@ -210,7 +214,8 @@ def tilt_cosine(q_ned_to_frd: ArrayLike) -> Array:
     """``cos(phi) cos(theta)``: the vertical component of the body z axis (paper eq. 5-6)."""
     q = np.asarray(q_ned_to_frd, dtype=float)
     x, y = q[..., 1], q[..., 2]
-    return 1 - 2 * (x * x + y * y)
+    out: Array = 1 - 2 * (x * x + y * y)
+    return out
 
 
 def attitude_error_rotvec(q_ned_to_frd: ArrayLike, q_setpoint_ned_to_frd: ArrayLike) -> Array:

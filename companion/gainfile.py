@@ -26,7 +26,7 @@ import types
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, overload
 
 import numpy as np
 import yaml
@@ -83,8 +83,8 @@ class GainSet:
     sha256: str
 
     @property
-    def closed_loop_eigenvalues(self) -> NDArray[np.complex128]:
-        """Eigenvalues of ``A + B K`` (1/s)."""
+    def closed_loop_eigenvalues(self) -> NDArray[np.inexact[Any]]:
+        """Eigenvalues of ``A + B K`` (1/s): a complex array, or a real one when all are real."""
         return np.linalg.eigvals(ellipsoid.closed_loop(self.k))
 
     def u_eq(self, e: Any) -> Array:
@@ -139,6 +139,14 @@ class _Reader:
         if key not in data:
             raise self.fail(f"key {where}{key} is missing")
         return data[key]
+
+    @overload
+    def number(self, value: Any, key: str, *, ge: float | None = None, gt: float | None = None,
+               unit: str = "", optional: Literal[False] = False) -> float: ...
+
+    @overload
+    def number(self, value: Any, key: str, *, ge: float | None = None, gt: float | None = None,
+               unit: str = "", optional: bool) -> float | None: ...
 
     def number(self, value: Any, key: str, *, ge: float | None = None, gt: float | None = None,
                unit: str = "", optional: bool = False) -> float | None:

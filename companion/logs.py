@@ -26,9 +26,12 @@ import math
 import os
 import struct
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, TextIO
+
+if TYPE_CHECKING:
+    from io import FileIO
 
 log = logging.getLogger(__name__)
 
@@ -66,13 +69,13 @@ class TlogWriter:
     frames) of traffic.
     """
 
-    def __init__(self, path: str | Path, clock=time.time, flush_every: int = 200,  # noqa: ANN001
-                 flush_period_s: float = 0.25):
+    def __init__(self, path: str | Path, clock: Callable[[], float] = time.time, flush_every: int = 200,
+                 flush_period_s: float = 0.25) -> None:
         self.path = Path(path)
         self.clock = clock
         self.flush_every = int(flush_every)
         self.flush_period_s = float(flush_period_s)
-        self._f = None
+        self._f: FileIO | None = None
         self._pending = bytearray()
         self._n = 0
         self._last_flush = 0.0
@@ -138,7 +141,7 @@ class TickRecorder:
     def __init__(self, path: str | Path, fields: tuple[str, ...] = TICK_FIELDS):
         self.path = Path(path)
         self.fields = fields
-        self._f = None
+        self._f: TextIO | None = None
         self.rows = 0
 
     def open(self) -> TickRecorder:

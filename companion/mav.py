@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import sys
+from typing import Any, Protocol, cast
 
 if "pymavlink.mavutil" in sys.modules and os.environ.get("MAVLINK20") != "1":  # pragma: no cover
     raise ImportError(
@@ -28,8 +29,34 @@ mavutil.set_dialect(os.environ["MAVLINK_DIALECT"])
 MAV_COMP_ID_AUTOPILOT1 = mavlink2.MAV_COMP_ID_AUTOPILOT1
 MAV_COMP_ID_ONBOARD_COMPUTER = mavlink2.MAV_COMP_ID_ONBOARD_COMPUTER
 
+# The names this module exports (pymavlink's modules included: import them from here).
+__all__ = ["MAV_COMP_ID_AUTOPILOT1", "MAV_COMP_ID_ONBOARD_COMPUTER", "MavConnection", "connect",
+           "mavlink2", "mavutil"]
 
-def connect(url: str, source_system: int, source_component: int, **kwargs):
+
+class MavConnection(Protocol):
+    """The part of a pymavlink ``mavfile`` (what :func:`connect` returns) that the project uses;
+    pymavlink ships no types, so this is the typed face of its connection objects."""
+
+    mav: Any
+    """The connection's generated MAVLink 2 codec (``send``, ``*_send``, ``parse_buffer``,
+    ``WIRE_PROTOCOL_VERSION``); its generated methods are untyped."""
+
+    def recv_match(self, condition: str | None = None, type: str | list[str] | None = None,
+                   blocking: bool = False, timeout: float | None = None) -> Any:
+        """The next message (a ``MAVLink_message``), or None when none is ready."""
+        ...
+
+    def write(self, buf: bytes) -> Any:
+        """Write one encoded frame to the link."""
+        ...
+
+    def close(self) -> None:
+        """Close the link's file or socket."""
+        ...
+
+
+def connect(url: str, source_system: int, source_component: int, **kwargs: Any) -> MavConnection:
     """Open a pymavlink connection that speaks MAVLink 2.
 
     ``url`` is a pymavlink connection string (``udpin:127.0.0.1:14540``, ``udpout:...``,
@@ -53,4 +80,4 @@ def connect(url: str, source_system: int, source_component: int, **kwargs):
             "(expected udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or a serial device)"
         ) from None
     conn.mav.WIRE_PROTOCOL_VERSION = "2.0"
-    return conn
+    return cast(MavConnection, conn)

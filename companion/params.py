@@ -17,16 +17,19 @@ from __future__ import annotations
 import dataclasses
 import math
 import typing
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar, cast
 
 import yaml
 
 from companion.errors import ConfigError
 
-T = TypeVar("T")
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
+
+T = TypeVar("T", bound="DataclassInstance")
 
 _MISSING = dataclasses.MISSING
 
@@ -53,7 +56,7 @@ def param(
     return field(default=default, metadata=meta)
 
 
-def describe(f: dataclasses.Field, tp: Any = None) -> str:
+def describe(f: dataclasses.Field[Any], tp: Any = None) -> str:
     """Human text of what a field expects, e.g. ``a number > 0 (kg)``."""
     m = f.metadata
     base = _type_name(tp if tp is not None else f.type)
@@ -89,7 +92,7 @@ def _resolve(tp: Any) -> Any:
     return tp
 
 
-def _convert(value: Any, f: dataclasses.Field, tp: Any, where: str) -> Any:
+def _convert(value: Any, f: dataclasses.Field[Any], tp: Any, where: str) -> Any:
     m = f.metadata
     hints_type = _resolve(tp)
     expected = describe(f, tp)
@@ -129,7 +132,7 @@ def _convert(value: Any, f: dataclasses.Field, tp: Any, where: str) -> Any:
     return value
 
 
-def _number(value: Any, fail) -> float:
+def _number(value: Any, fail: Callable[..., ConfigError]) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise fail()
     v = float(value)
@@ -138,7 +141,7 @@ def _number(value: Any, fail) -> float:
     return v
 
 
-def _check_range(v: float, m: Mapping[str, Any], fail) -> None:
+def _check_range(v: float, m: Mapping[str, Any], fail: Callable[..., ConfigError]) -> None:
     if m.get("gt") is not None and not v > m["gt"]:
         raise fail()
     if m.get("ge") is not None and not v >= m["ge"]:
@@ -155,7 +158,7 @@ def from_mapping(cls: type[T], data: Any, source: str = "<mapping>", prefix: str
         raise ConfigError(f"{source}: expected a mapping of {cls.__name__} parameters"
                           f"{' under ' + prefix.rstrip('.') if prefix else ''}, got {type(data).__name__}")
     hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(map(str, data)) - set(fields))
     if unknown:
         raise ConfigError(f"{source}: unknown key {prefix}{unknown[0]!r} "
@@ -164,12 +167,12 @@ def from_mapping(cls: type[T], data: Any, source: str = "<mapping>", prefix: str
     for name, f in fields.items():
         where = f"{source}: key {prefix}{name}"
         if name not in data:
-            if f.default is _MISSING and f.default_factory is _MISSING:  # type: ignore[misc]
+            if f.default is _MISSING and f.default_factory is _MISSING:
                 raise ConfigError(f"{where} is missing (expected {describe(f, hints[name])})")
             continue
         tp = hints[name]
         if dataclasses.is_dataclass(tp):
-            kwargs[name] = from_mapping(tp, data[name], source, prefix=f"{prefix}{name}.")
+            kwargs[name] = from_mapping(cast("type[DataclassInstance]", tp), data[name], source, prefix=f"{prefix}{name}.")
         else:
             kwargs[name] = _convert(data[name], f, tp, where)
     obj = cls(**kwargs)

@@ -31,7 +31,7 @@ measurement's pad when no deck was ever received, its position when no telemetry
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -40,6 +40,16 @@ from companion.constants import GRAVITY_M_S2
 from companion.control import reference as refs
 from companion.control.law import Command, Measurement, Reference
 from companion.statemachine import Phase
+
+if TYPE_CHECKING:
+    from companion.control._num import Array
+
+    def _f64(x: Any, /) -> Array:
+        """``np.float64``: a numpy scalar stands for the 0-d array of an unbatched Reference
+        (see :func:`companion.control._num.arr`)."""
+        ...
+else:
+    _f64 = np.float64
 
 PHASES: tuple[Phase, ...] = tuple(Phase)
 """Phase of each code in :attr:`LandingProcedure.codes` (the enum's order)."""
@@ -134,7 +144,8 @@ class LandingProcedure:
 
     def live(self, deck_ok: np.ndarray) -> np.ndarray:
         """Members flying on the live deck: a live-deck phase and fresh deck data."""
-        return _LIVE[self.codes] & np.asarray(deck_ok, dtype=bool).reshape(self.b)
+        live: np.ndarray = _LIVE[self.codes] & np.asarray(deck_ok, dtype=bool).reshape(self.b)
+        return live
 
     def measurement(self, meas: Measurement, deck_ok: np.ndarray) -> tuple[Measurement, np.ndarray]:
         """The controller's measurement (the live pad, or the frozen one) and the live mask."""
@@ -206,7 +217,7 @@ class LandingProcedure:
         idle = c == _CODE[Phase.TOUCHDOWN]
         yaw = np.where(np.isnan(self.yaw_hold), 0.0, self.yaw_hold)
         if np.ndim(meas.pos_ned_m) == 1:  # one landing, unbatched
-            return Reference(np.float64(h[0]), np.float64(hr[0]), np.float64(ha[0]), np.float64(yaw[0]),
+            return Reference(_f64(h[0]), _f64(hr[0]), _f64(ha[0]), _f64(yaw[0]),
                              off[0], off_v[0], off_a[0], bool(idle[0]))
         return Reference(h, hr, ha, yaw, off, off_v, off_a, idle)
 

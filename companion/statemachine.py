@@ -44,6 +44,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import Enum
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from companion.profile import LandingProfile
 
 
 class Phase(Enum):
@@ -142,7 +146,7 @@ class Inputs:
     """LINK_LOST: wall time since the outage was declared."""
 
 
-def transition(phase: Phase, inp: Inputs, profile) -> tuple[Phase, str]:  # noqa: ANN001 - LandingProfile
+def transition(phase: Phase, inp: Inputs, profile: LandingProfile) -> tuple[Phase, str]:
     """The next phase and the reason for the change (``(phase, "")`` if it stays)."""
     p = profile
     stay = (phase, "")
@@ -248,7 +252,7 @@ def transition(phase: Phase, inp: Inputs, profile) -> tuple[Phase, str]:  # noqa
     return stay  # HOLD: stays until stopped or the link is lost
 
 
-def _link_lost(inp: Inputs, p) -> tuple[Phase, str]:  # noqa: ANN001 - LandingProfile
+def _link_lost(inp: Inputs, p: LandingProfile) -> tuple[Phase, str]:
     """LINK_LOST: wait for the link and the settling time, then resume or give the vehicle up."""
     stay = (Phase.LINK_LOST, "")
     if inp.link_down or not inp.link_ok or not inp.telemetry_fresh:

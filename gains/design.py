@@ -32,6 +32,7 @@ import math
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import cvxpy as cp
 import numpy as np
@@ -174,7 +175,8 @@ class NominalDesign:
 
     def _lmi24(self) -> cp.Expression:
         ap = self.a @ self._p + self.b @ self._y
-        return ap + ap.T + self._tau_sum * self._p + self._w
+        lmi: cp.Expression = ap + ap.T + self._tau_sum * self._p + self._w
+        return lmi
 
     def _build(self) -> cp.Problem:
         if self._problem is None:
@@ -294,7 +296,8 @@ class NominalDesign:
         if status != cp.OPTIMAL:
             raise SynthesisError(f"smallest feasible u_max not found at tau={_fmt(tt)}: status {status} ({solver})",
                                  status=status, solver=solver)
-        return scale * math.sqrt(max(float(self._s.value), 0.0))
+        # status OPTIMAL: the variable has a value
+        return scale * math.sqrt(max(float(cast("NDArray[np.float64]", self._s.value)), 0.0))
 
 
 def _fmt(values: Iterable[float]) -> str:

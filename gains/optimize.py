@@ -83,10 +83,11 @@ class OptimizedDesign:
 
 
 def _k_of(x: Array) -> Array:
-    return -np.exp(np.asarray(x, dtype=float)).reshape(1, 2)
+    k: Array = -np.exp(np.asarray(x, dtype=float)).reshape(1, 2)
+    return k
 
 
-def _tight_size(k: Array, ds, e, objective: str) -> float:
+def _tight_size(k: Array, ds: Sequence[ArrayLike], e: ArrayLike | None, objective: str) -> float:
     try:
         return tight_ellipsoid(k, ds, e, objective=objective).t
     except (SynthesisError, ValueError, np.linalg.LinAlgError):

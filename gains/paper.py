@@ -34,6 +34,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.optimize import minimize, minimize_scalar
 
 from companion import ellipsoid
@@ -88,7 +89,7 @@ class RecoveredBounds:
 
 
 def reproduce(ratio: float, delta_sq: float, *, alpha: float = PAPER_ALPHA,
-              noise_bound=PAPER_NOISE_BOUND, design: NominalDesign | None = None) -> np.ndarray:
+              noise_bound: ArrayLike = PAPER_NOISE_BOUND, design: NominalDesign | None = None) -> np.ndarray:
     """``K``, ``P1`` (eqs. 24 + 27) and ``P2`` (Section III.B at tau = alpha) as the 8 printed
     numbers, for ``u_max / Delta = ratio`` and ``Delta^2 = delta_sq`` at ``tau_2 = tau_3 = alpha``."""
     design = design or NominalDesign()

@@ -94,7 +94,7 @@ class DesignResult:
     u_max: float | None
     status: str
     solver: str
-    closed_loop_eigenvalues: NDArray[np.complex128]
+    closed_loop_eigenvalues: NDArray[np.inexact[Any]]
     certificate: ellipsoid.CertificateCheck
     objective: str = "lambda_max"
     solve_time_s: float = 0.0
@@ -103,7 +103,8 @@ class DesignResult:
     @property
     def k_row(self) -> Array:
         """The gain as a 1-D array (single-input plant): ``(K_1, K_2)``."""
-        return np.asarray(self.k)[0]
+        row: Array = np.asarray(self.k)[0]
+        return row
 
     @property
     def lambda_max(self) -> float:

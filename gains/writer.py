@@ -13,7 +13,7 @@ import hashlib
 import json
 import math
 import platform
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
@@ -69,7 +69,7 @@ def _mat(p: Any) -> list[list[float]]:
     return [[float(v) for v in row] for row in a]
 
 
-def _floats(v: Sequence[float]) -> list[float]:
+def _floats(v: Iterable[float]) -> list[float]:
     return [float(x) for x in v]
 
 

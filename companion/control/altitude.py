@@ -32,6 +32,7 @@ from companion.constants import GRAVITY_M_S2
 from companion.control._num import arr
 
 Array = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
 
 
 @dataclass(slots=True)
@@ -44,9 +45,9 @@ class ThrustResult:
     """``m (u + g) / c`` before saturation (N)."""
     tilt_cos_used: Array
     """The ``cos(phi) cos(theta)`` divided by, after the tilt limit (-)."""
-    tilt_limited: Array
+    tilt_limited: BoolArray
     """True where the measured tilt exceeded the limit."""
-    thrust_saturated: Array
+    thrust_saturated: BoolArray
     """True where ``T`` was clipped to ``[T_min, T_max]``."""
 
 

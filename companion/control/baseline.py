@@ -43,6 +43,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -51,6 +52,12 @@ from companion.control import altitude
 from companion.control._num import arr
 from companion.control.law import Command, LandingController, Measurement, Reference
 from companion.errors import ConfigError
+
+if TYPE_CHECKING:
+    from companion.control.thrust import ThrustMapping
+    from companion.gainfile import GainSet
+    from companion.params import VehicleParams
+    from companion.profile import LandingProfile
 
 Array = NDArray[np.float64]
 
@@ -121,7 +128,7 @@ def step_response(kp: float, ki: float, kd: float, step_m: float = 1.0, horizon_
         mt = mt @ mt if filled == 2 * k else mt
     t = np.arange(n) * dt_s
     u = -(xs @ np.array([ki, kp, kd]))
-    return t, xs[:, 1], u
+    return cast(Array, t), xs[:, 1], u
 
 
 def step_figures(kp: float, ki: float, kd: float, step_m: float = 1.0, band: float = 0.02,
@@ -178,11 +185,12 @@ class PIDLandingController(LandingController):
     (its ``P_noise`` ellipsoid and the wave-off rule stay the same safety envelope).
     """
 
-    def __init__(self, pid: PIDGains, gains, vehicle, profile, thrust_map, batch_shape: tuple[int, ...] = ()):  # noqa: ANN001
+    def __init__(self, pid: PIDGains, gains: GainSet, vehicle: VehicleParams, profile: LandingProfile,
+                 thrust_map: ThrustMapping, batch_shape: tuple[int, ...] = ()) -> None:
         super().__init__(gains, vehicle, profile, thrust_map, batch_shape)
         self.pid = pid
         self.k = pid.k
-        self._z = np.zeros(self.batch_shape)
+        self._z: Array = np.zeros(self.batch_shape)
         self._t_prev: Array | None = None
         self._hold = np.zeros(self.batch_shape, dtype=bool)
 
@@ -195,7 +203,8 @@ class PIDLandingController(LandingController):
     @property
     def integral_m_s(self) -> Array:
         """``z = int e_1 dt`` (m s)."""
-        return self._z.copy()
+        z: Array = self._z.copy()
+        return z
 
     def update(self, t_s: ArrayLike, meas: Measurement, ref: Reference) -> Command:
         """One tick: integrate ``e_1`` (held where the last tick saturated or idled), then the base law
@@ -222,7 +231,8 @@ class PIDLandingController(LandingController):
         return cmd
 
 
-def make_controller(kind: str, gains, vehicle, profile, thrust_map, batch_shape: tuple[int, ...] = (),  # noqa: ANN001
+def make_controller(kind: str, gains: GainSet, vehicle: VehicleParams, profile: LandingProfile,
+                    thrust_map: ThrustMapping, batch_shape: tuple[int, ...] = (),
                     pid: PIDGains | None = None) -> LandingController:
     """``ie``: the invariant-ellipsoid :class:`LandingController` of the gain file; ``pid``: the
     baseline with ``pid`` (default: :func:`tune_pid` at the gain file's ``u_max``)."""

@@ -46,7 +46,8 @@ All functions accept leading batch dimensions (vectors ``(..., 2)``, quaternions
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -55,7 +56,11 @@ from companion import frames
 from companion.constants import GRAVITY_M_S2
 from companion.control._num import arr, stack_last
 
+if TYPE_CHECKING:
+    from companion.profile import LandingProfile
+
 Array = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
 
 
 @dataclass(frozen=True)
@@ -69,9 +74,14 @@ class LateralGains:
     k4: Array
     gamma_1_s2: float
     max_tilt_rad: float
+    if TYPE_CHECKING:  # python floats of the diagonals, set by __post_init__; not fields at run time
+        k1_f: tuple[float, ...] = field(init=False)
+        k3_f: tuple[float, ...] = field(init=False)
+        c1_f: tuple[float, ...] = field(init=False)
+        c2_f: tuple[float, ...] = field(init=False)
 
     @classmethod
-    def from_profile(cls, profile) -> LateralGains:  # noqa: ANN001 - a LandingProfile
+    def from_profile(cls, profile: LandingProfile) -> LateralGains:
         return cls(
             k1=arr(profile.lateral_k1),
             k2=arr(profile.lateral_k2),
@@ -119,7 +129,7 @@ class LateralOutput:
     """``j_d`` of step 3 (..., 2)."""
     d_hat_rate_m_s3: Array
     """``gamma z2``: the wind estimate's derivative (..., 2); zero where the tilt is limited."""
-    tilt_limited: Array
+    tilt_limited: BoolArray
     """True where ``|alpha2| / g`` exceeded ``tan(max tilt)``."""
 
 
@@ -178,7 +188,7 @@ def lateral_law(
     gamma = gains.gamma_1_s2
     g = arr(specific_force_m_s2)
 
-    def axis(i: int):
+    def axis(i: int) -> tuple[Array, Array, Array]:
         # per axis (north i = 0, east i = 1) on component arrays: cheaper than (..., 2) arrays
         k1, c1, c2, k3 = gains.k1_f[i], gains.c1_f[i], gains.c2_f[i], gains.k3_f[i]
         # [()] turns a 0-d array into a numpy scalar (5-10x faster arithmetic), a no-op on batches

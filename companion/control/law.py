@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -29,7 +30,13 @@ from companion.control._num import arr
 from companion.control.monitor import EllipsoidMonitor
 from companion.control.thrust import ThrustMapping
 
+if TYPE_CHECKING:
+    from companion.gainfile import GainSet
+    from companion.params import VehicleParams
+    from companion.profile import LandingProfile
+
 Array = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
 
 
 @dataclass(frozen=True)
@@ -93,10 +100,10 @@ class Command:
     """``d_hat`` (..., 2) after this tick's update."""
     lateral_error_ned_m: Array
     """``p - p_r`` (..., 2)."""
-    tilt_limited: Array
-    thrust_saturated: Array
-    thrust_clipped: Array
-    lateral_tilt_limited: Array
+    tilt_limited: BoolArray
+    thrust_saturated: BoolArray
+    thrust_clipped: BoolArray
+    lateral_tilt_limited: BoolArray
     finite: Array
     """False where a non-finite value was replaced by the safe command (level, hover thrust)."""
 
@@ -136,7 +143,8 @@ class LandingController:
     :class:`~companion.control.thrust.ThrustMapping`. No I/O.
     """
 
-    def __init__(self, gains, vehicle, profile, thrust_map: ThrustMapping, batch_shape: tuple[int, ...] = ()):  # noqa: ANN001
+    def __init__(self, gains: GainSet, vehicle: VehicleParams, profile: LandingProfile, thrust_map: ThrustMapping,
+                 batch_shape: tuple[int, ...] = ()) -> None:
         self.k = np.array(gains.k, dtype=float)
         self.mass_kg = float(vehicle.mass_kg)
         self.pad_above_deck_m = float(profile.pad_above_deck_m)

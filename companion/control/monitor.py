@@ -19,6 +19,7 @@ oracle in the tests.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -26,7 +27,11 @@ from numpy.typing import ArrayLike, NDArray
 from companion import ellipsoid
 from companion.control._num import arr
 
+if TYPE_CHECKING:
+    from companion.gainfile import GainSet
+
 Array = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
 
 
 @dataclass(slots=True)
@@ -35,8 +40,8 @@ class MonitorSample:
 
     v_nominal: Array
     v_noise: Array
-    inside_nominal: Array
-    inside_noise: Array
+    inside_nominal: BoolArray
+    inside_noise: BoolArray
 
 
 class EllipsoidMonitor:
@@ -58,7 +63,7 @@ class EllipsoidMonitor:
         self._qz = self._coeffs(self.p_noise)
 
     @classmethod
-    def from_gains(cls, gains, sigma: float = 1.05) -> EllipsoidMonitor:  # noqa: ANN001 - GainSet
+    def from_gains(cls, gains: GainSet, sigma: float = 1.05) -> EllipsoidMonitor:
         """From a :class:`companion.gainfile.GainSet` (rate: its ``alpha``, else ``min(tau)``)."""
         rate = gains.alpha if gains.alpha is not None else float(min(gains.tau))
         return cls(gains.p_nominal, gains.p_noise, rate, sigma)

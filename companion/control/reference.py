@@ -26,7 +26,8 @@ from the vehicle's current relative height and speed does not step the error ``e
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -95,6 +96,14 @@ class LandingDescent:
     h_sink_m: ArrayLike
     sink_rate_m_s: ArrayLike
     sink_accel_m_s2: ArrayLike
+    if TYPE_CHECKING:  # set once by __post_init__; not dataclass fields at run time
+        _tc: Array = field(init=False)
+        _hc: Array = field(init=False)
+        _rc: Array = field(init=False)
+        _a: Array = field(init=False)
+        _t_ramp: Array = field(init=False)
+        _r_end: Array = field(init=False)
+        _scalar: bool = field(init=False)
 
     def __post_init__(self) -> None:
         h0, hf, h_sink = arr(self.h0_m), arr(self.hf_m), arr(self.h_sink_m)
@@ -113,19 +122,19 @@ class LandingDescent:
     @property
     def sink_start_s(self) -> Array:
         """``t_c``: when the reference leaves eq. 33 (inf when it never does)."""
-        return self._tc  # type: ignore[attr-defined]
+        return self._tc
 
     def __call__(self, t_s: ArrayLike) -> HeightReference:
         t = arr(t_s)
-        tc = self._tc  # type: ignore[attr-defined]
-        if self._scalar and np.ndim(t) == 0 and t <= tc:  # type: ignore[attr-defined]
+        tc = self._tc
+        if self._scalar and np.ndim(t) == 0 and t <= tc:
             return sigmoid_descent(t, self.h0_m, self.hf_m, self.t0_s, self.dt_s)
         sig = sigmoid_descent(t, self.h0_m, self.hf_m, self.t0_s, self.dt_s)
-        a, r0, t_ramp, r_end = self._a, self._rc, self._t_ramp, self._r_end  # type: ignore[attr-defined]
+        a, r0, t_ramp, r_end = self._a, self._rc, self._t_ramp, self._r_end
         tau = np.maximum(t - tc, 0.0)
         in_ramp = tau < t_ramp
         tr = np.minimum(tau, t_ramp)
-        h = self._hc + r0 * tr - 0.5 * a * tr * tr + r_end * (tau - tr)  # type: ignore[attr-defined]
+        h = self._hc + r0 * tr - 0.5 * a * tr * tr + r_end * (tau - tr)
         rate = np.where(in_ramp, r0 - a * tau, r_end)
         acc = np.where(in_ramp, -a, 0.0)
         after = t > tc

@@ -36,6 +36,7 @@ from companion.control._num import arr
 from companion.errors import ConfigError
 
 Array = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
 
 HOVER_MIN = 0.05
 HOVER_MAX = 0.95
@@ -60,7 +61,7 @@ class ThrustMapping:
     hover_source: str = "fallback"
     """Where ``hover_thrust`` came from (the parameter name, or ``fallback``)."""
 
-    def command(self, thrust_n: ArrayLike, tilt_cos_used: ArrayLike) -> tuple[Array, Array]:
+    def command(self, thrust_n: ArrayLike, tilt_cos_used: ArrayLike) -> tuple[Array, BoolArray]:
         return thrust_command(self.kind, thrust_n, tilt_cos_used, self.mass_kg, self.hover_thrust)
 
     @property
@@ -75,7 +76,7 @@ def thrust_command(
     tilt_cos_used: ArrayLike,
     mass_kg: ArrayLike,
     hover_thrust: ArrayLike,
-) -> tuple[Array, Array]:
+) -> tuple[Array, BoolArray]:
     """``(thrust field in [0, 1], clipped flag)`` for ``T`` (N) and the ``c`` it was divided by."""
     t = arr(thrust_n)
     scale = arr(hover_thrust) / (arr(mass_kg) * GRAVITY_M_S2)
