@@ -45,6 +45,7 @@ def test_step_response_is_the_exact_solution():
     assert u[0] == pytest.approx(kp)  # D on the measurement: the step's control is kp dH
 
 
+@pytest.mark.slow
 def test_tuning_meets_the_specification_for_the_paper_budget(setup):
     gains = setup[0]
     p = tune_pid(float(gains.u_max_m_s2))
@@ -142,6 +143,7 @@ def test_integral_frozen_while_the_thrust_saturates(setup):
     assert float(pid.integral_m_s) == 0.0
 
 
+@pytest.mark.slow
 def test_make_controller_default_pid_is_tuned_to_the_gain_file(setup):
     c = make_controller("pid", *setup)
     assert isinstance(c, PIDLandingController)

@@ -40,6 +40,7 @@ def phases(d):
     return [tr[2] for tr in d.transitions]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["px4", "ardupilot"])
 def test_full_landing(kind, tmp_path):
     d, w = build(kind, log_dir=tmp_path)
@@ -75,6 +76,7 @@ def test_dead_link_fails_with_the_link_code():
     assert w.t < 3.0
 
 
+@pytest.mark.slow
 def test_deck_outage_in_the_descent_waves_off_and_retries(tmp_path):
     d, w = build()
     run_lockstep(d, w, 60.0, stop_when=lambda d, w: d.phase is Phase.DESCEND and d.link.telemetry_s > 12.0)
@@ -105,6 +107,7 @@ def test_stale_attitude_is_invalid_input_and_waves_off():
     assert d.phase is Phase.WAVE_OFF and "invalid input" in d.phase_reason
 
 
+@pytest.mark.slow
 def test_no_retries_left_holds():
     d, w = build(max_retries=0)
     run_lockstep(d, w, 60.0, stop_when=lambda d, w: d.phase is Phase.DESCEND)
@@ -117,6 +120,7 @@ def test_no_retries_left_holds():
     assert -w.pos[2] > 8.0
 
 
+@pytest.mark.slow
 def test_bad_packets_are_counted_and_never_stop_the_loop():
     d, w = build()
     run_lockstep(d, w, 60.0, stop_when=lambda d, w: d.phase is Phase.TRACK)
@@ -149,6 +153,7 @@ def test_ardupilot_guid_options_that_cannot_be_set_fail_the_setup():
     assert w.mode == "hold"  # never engaged
 
 
+@pytest.mark.slow
 def test_stop_while_flying_sends_the_safe_setpoint_and_asks_for_hold(tmp_path):
     d, w = build(log_dir=tmp_path)
     run_lockstep(d, w, 60.0, stop_when=lambda d, w: d.phase is Phase.TRACK and d.link.telemetry_s > 6.0)
@@ -179,6 +184,7 @@ def outage(d, world, seconds: float, failsafe_after_s: float = 1.0) -> None:
         world.step(dt)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seconds", [2.0, 4.0])  # found on the telemetry gap / on the wall clock
 def test_autopilot_link_outage_stops_commanding_then_resumes_from_a_climb(seconds, tmp_path):
     d, w = build(log_dir=tmp_path)
@@ -199,6 +205,7 @@ def test_autopilot_link_outage_stops_commanding_then_resumes_from_a_climb(second
     assert "LINK_LOST" in cols["phase"]
 
 
+@pytest.mark.slow
 def test_autopilot_link_outage_with_hold_leaves_the_vehicle_in_the_autopilot_hold():
     d, w = build(on_link_loss="hold")
     run_lockstep(d, w, 60.0, stop_when=lambda d, w: d.phase is Phase.TRACK and d.link.telemetry_s > 6.0)
@@ -269,6 +276,7 @@ def test_ardupilot_has_no_return_failsafe_to_set():
     assert d.setup_done and d.offboard_loss["params"] == [] and "none" in d.offboard_loss["action"]
 
 
+@pytest.mark.slow
 def test_telemetry_that_stops_while_heartbeats_go_on_is_a_link_loss():
     d, w = build()
     run_lockstep(d, w, 60.0, stop_when=lambda d, w: d.phase is Phase.TRACK and d.link.telemetry_s > 6.0)
@@ -283,6 +291,7 @@ def test_telemetry_that_stops_while_heartbeats_go_on_is_a_link_loss():
     assert d.phase is Phase.LINK_LOST and "link lost" in d.phase_reason
 
 
+@pytest.mark.slow
 def test_controller_option_selects_the_pid_baseline_and_keeps_it_on_reconfigure():
     from companion.autopilot import AutopilotKind
     from companion.control.baseline import PIDLandingController
@@ -349,6 +358,7 @@ def _loaded_run(time_source: str, seed: int, seconds: float = 8.0):
     return d.transitions, sends
 
 
+@pytest.mark.slow
 def test_frame_driven_daemon_decides_at_frames_whatever_the_wall_clock():
     """time_source telemetry (lockstep): the set-up and engage requests go out only inside a tick,
     before its setpoint, and the landing's transitions are the same frame by frame for two

@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -159,6 +160,7 @@ def _check_samples(link: CompanionLink) -> None:
         assert abs(float(np.linalg.norm(link.attitude.q_ned_to_frd)) - 1.0) < 1e-9
 
 
+@pytest.mark.slow
 @FUZZ
 @given(st.lists(datagrams().filter(bool), min_size=1, max_size=12))
 def test_random_and_mutated_datagrams_never_raise_and_are_counted(batch):
@@ -318,6 +320,7 @@ def _tracking_daemon() -> tuple[Daemon, FakeWorld]:
     return _SHARED["d"]
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(hostile_messages(), min_size=1, max_size=30))
 def test_hostile_fields_between_frames_never_break_the_landing_loop(msgs):
@@ -347,6 +350,7 @@ FLOOD_RATE = 10_000.0
 FLOOD_S = 4.0
 
 
+@pytest.mark.slow
 def test_flood_of_bad_input_keeps_the_tick_rate_and_is_reported(tmp_path):
     port = free_udp_port()
     prof = short_profile(tmp_path, **{**QUICK, "health_period_s": 1.0})

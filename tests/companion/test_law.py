@@ -86,6 +86,7 @@ def test_idle_and_non_finite_guard():
     assert ctl.counters.non_finite == 1
 
 
+@pytest.mark.slow
 def test_heave_tracking_stays_in_the_certified_ellipsoid():
     """Point-mass heave with the true decoupling: e settles inside P_noise while the deck heaves."""
     ctl = make()

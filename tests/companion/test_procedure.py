@@ -85,6 +85,7 @@ def fly(setup, b: int, n_ticks: int = 900):
     return out, proc
 
 
+@pytest.mark.slow
 def test_batch_of_copies_equals_the_single_run(setup):
     single, p1 = fly(setup, 0)
     batch, p4 = fly(setup, 4)

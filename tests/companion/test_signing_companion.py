@@ -155,11 +155,29 @@ def _key_file(tmp: Path, data: bytes | str, mode: int = 0o600) -> Path:
     return p
 
 
+class SteadyClockAutopilot(ScriptedAutopilot):
+    """The scripted autopilot with a strictly increasing ``time_boot_ms``, like a real one.
+
+    The peer is a thread of this test process: on a loaded machine it is descheduled, then sends
+    the frames it missed in a burst, within one millisecond, all stamped with the same
+    ``time_boot_ms``; the companion rejects every repeat (``LOCAL_POSITION_NED:stale_time``,
+    counted in ``rx_bad``: 5 to 250 of them with the CPUs busy). Here each frame is stamped at
+    least 1 ms after the previous one, so ``rx_bad`` counts only what this test is about."""
+
+    _tb_last = -1
+
+    def _frame(self, n: int, now: float) -> None:
+        tb = max(int(round((now - self.t0) * 1000.0)), self._tb_last + 1)
+        self._tb_last = tb
+        super()._frame(n, self.t0 + tb / 1000.0)
+
+
+@pytest.mark.slow  # a companion process over UDP
 def test_companion_process_signs_end_to_end_with_the_right_key(tmp_path):
     port = free_udp_port()
     key = _key_file(tmp_path, KEY.hex() + "\n")
     prof = short_profile(tmp_path, **QUICK)
-    with ScriptedAutopilot(port, key=KEY) as peer:
+    with SteadyClockAutopilot(port, key=KEY) as peer:
         proc = start_companion(port, tmp_path, "--profile", str(prof), "--signing-key", str(key))
         try:
             ok = peer.wait_for(lambda p: last_phase(tmp_path) == "TRACK" or proc.poll() is not None, 40.0)
@@ -179,6 +197,7 @@ def test_companion_process_signs_end_to_end_with_the_right_key(tmp_path):
     assert KEY.hex() not in (tmp_path / "logs" / "run.json").read_text()  # the key is never logged
 
 
+@pytest.mark.slow  # a companion process over UDP
 def test_companion_process_with_another_key_gets_nothing_and_exits_3(tmp_path):
     port = free_udp_port()
     key = _key_file(tmp_path, OTHER)

@@ -103,6 +103,7 @@ def test_nominal_ellipsoid_random_bounded_disturbances(paper_design, paper_distu
     assert v <= 1.0 + TOL
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("which", ["paper_form", "tight"])
 def test_noise_expanded_ellipsoid_eq_30_is_invariant(which, paper_design, paper_disturbances, paper_noise_bound):
     k = paper_design.k
@@ -120,6 +121,7 @@ def test_noise_expanded_ellipsoid_eq_30_is_invariant(which, paper_design, paper_
         assert v_shrunk > 1.02
 
 
+@pytest.mark.slow
 def test_noise_optimal_gain_certificate_is_invariant(paper_disturbances, paper_noise_bound):
     from gains import paper
 

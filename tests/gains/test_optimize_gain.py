@@ -68,6 +68,7 @@ def test_no_control_bound_is_at_least_as_good(noise_optimal, paper_disturbances,
     assert free.value <= noise_optimal.value * (1 + 1e-6)
 
 
+@pytest.mark.slow
 def test_errors(paper_disturbances, paper_noise_bound):
     with pytest.raises(DesignInputError, match="objective"):
         optimize_gain(paper_disturbances, paper_noise_bound, U, objective="fastest")

@@ -58,6 +58,7 @@ def test_touchdown_impulse_bounds(paper_design, paper_disturbances, paper_noise_
     assert paper.PAPER_MASS_KG * math.sqrt(tight.p[1, 1]) < 0.5 * impulse_paper_form
 
 
+@pytest.mark.slow
 def test_recovery_of_delta_and_u_max():
     rec = paper.recover_paper_bounds()
     assert rec.delta_m_s2 == pytest.approx(paper.PAPER_DELTA_M_S2, rel=2e-4)

@@ -50,6 +50,7 @@ def test_json_summary(capsys):
     assert s["bounds"]["impulse_bound_n_s"] == pytest.approx(1.25 * s["bounds"]["e2_max_m_s"])
 
 
+@pytest.mark.slow
 def test_sweep_with_progress_and_plots(tmp_path, capsys):
     code, out, err = _run(capsys, "--sweep", "1:3:5", "--plot", str(tmp_path / "figs"))
     assert code == 0, err
@@ -79,6 +80,7 @@ def test_sea_state_takes_the_bounds_from_the_sea_model(tmp_path, capsys):
     assert g.sea_state == 6 and g.wind_kt == pytest.approx(30.0)
 
 
+@pytest.mark.slow
 def test_optimized_objectives_write_loadable_files(tmp_path, capsys):
     for objective in ("noise-optimal", "touchdown"):
         out_file = tmp_path / f"{objective}.yaml"

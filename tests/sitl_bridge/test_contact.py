@@ -34,6 +34,7 @@ def _drop(height_m, backend="auto", contact=None, seconds=1.5, batch=1, **kw):
     return w
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", ["scalar", "numpy"])
 @pytest.mark.parametrize("height", [0.05, 0.1])
 def test_drop_gives_free_fall_speed_and_impulse_m_v(height, backend):
@@ -141,6 +142,7 @@ def test_fall_into_the_sea_off_the_pad():
     assert not w.armed[0]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", ["scalar", "numpy"])
 def test_vehicle_rides_the_heaving_deck_at_rest(backend):
     # paper's sea state 6 (heave RMS 1.27 m, rate 0.97 m/s), 30 kt wind: disarmed, then idle

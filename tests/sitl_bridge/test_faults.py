@@ -145,6 +145,7 @@ def test_independent_loss_share_and_runs():
     assert st["fault_tx_delivered"] == len(delays)
 
 
+@pytest.mark.slow
 def test_burst_loss_simple_gilbert_share_and_mean_burst_length():
     n = 60000
     link, _, clock = make(plan(to_companion={"loss": 0.1, "burst_length": 5}))
@@ -156,6 +157,7 @@ def test_burst_loss_simple_gilbert_share_and_mean_burst_length():
     assert max(runs) >= 15                        # bursts, not isolated losses
 
 
+@pytest.mark.slow
 def test_gilbert_elliott_stationary_loss():
     ge = {"p_good_bad": 0.02, "p_bad_good": 0.2, "loss_good": 0.01, "loss_bad": 0.5}
     expected = (0.2 * 0.01 + 0.02 * 0.5) / 0.22
@@ -400,6 +402,7 @@ def _run_lockstep(extra: list[str], duration: float = 3.0):
     return stats, comp, np.array(view.pos_ned_m), np.array(view.vel_ned_m_s)
 
 
+@pytest.mark.slow
 def test_lockstep_with_faults_is_deterministic_and_never_times_out():
     extra = ["--loss", "0.1", "--jitter-ms", "20", "--duplicate", "0.02", "--fault-seed", "3"]
     a = _run_lockstep(extra)

@@ -97,6 +97,7 @@ def test_angle_boost_divides_by_the_tilt_cosine_up_to_the_tilt_limit():
     assert t[2] == 10.0
 
 
+@pytest.mark.slow
 def test_constant_wind_lean_of_the_paper():
     # Section IV.C: a mean pitch of about 15 deg in a constant 15.4 m/s (30 kt) wind
     w = World(WorldConfig(sea=sea_state(0), wind_mean_m_s=15.4, wind_random_bound_m_s=1e-9), 1)

@@ -173,6 +173,7 @@ def datagrams(draw):
     return bytes(base[:cut]) + draw(st.binary(max_size=50))
 
 
+@pytest.mark.slow
 @settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=datagrams())
 def test_hypothesis_datagrams_never_escape(hyp_server, data):
@@ -185,6 +186,7 @@ def test_hypothesis_datagrams_never_escape(hyp_server, data):
     srv.run(max_iterations=1)
 
 
+@pytest.mark.slow
 def test_seeded_campaign_every_message_type_hostile_values():
     rng = np.random.default_rng(2024)
     link = LoopLink()
@@ -233,6 +235,7 @@ def test_oversize_and_many_frame_datagrams_are_bounded():
     assert len(values) == n_params and srv.stats["rx_rate_limited"] == 49
 
 
+@pytest.mark.slow
 def test_hostile_setpoints_in_offboard_keep_the_real_world_finite():
     from sitl_bridge.plant import WorldPlant
     from sitl_bridge.world import World, WorldConfig
@@ -269,6 +272,7 @@ def test_hostile_setpoints_in_offboard_keep_the_real_world_finite():
     assert sum(v for k, v in st_.items() if k.startswith("setpoint_rejected")) > 10
 
 
+@pytest.mark.slow
 def test_health_report_on_the_wire_only_once_something_was_rejected():
     link = LoopLink()
     srv = make_server(link, duration_s=16.0)

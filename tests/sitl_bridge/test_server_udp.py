@@ -428,6 +428,7 @@ def test_real_world_offboard_hover_in_lockstep():
     assert st["lockstep_releases"] > 100 and st["setpoint_applied"] > 50
 
 
+@pytest.mark.slow
 def test_cli_defaults_record_and_clean_sigterm(tmp_path):
     import signal
     import subprocess

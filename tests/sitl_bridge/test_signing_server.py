@@ -61,6 +61,7 @@ def signed_server():
     srv.close()
 
 
+@pytest.mark.slow
 def test_everything_sent_is_signed_and_verifies(signed_server):
     srv, link = signed_server
     srv.run(max_iterations=2000)   # > 1 s simulated: both systems' HEARTBEATs, deck ODOMETRY

@@ -58,6 +58,7 @@ def _fly(w, n_calls, targets):
         w.step(ol.hold_setpoint(tr.pos_ned_m, tr.vel_ned_m_s, targets, 0.0, 0.02), 20)
 
 
+@pytest.mark.slow
 def test_batch_results_equal_single_runs():
     rng = np.random.default_rng(8)
     b = 3
@@ -82,6 +83,7 @@ def test_batch_results_equal_single_runs():
     assert any(e.kind == "touchdown" for e in wb.finish())
 
 
+@pytest.mark.slow
 def test_scalar_and_numpy_backends_agree_in_the_paper_sea():
     cfg = dict(seed=5)
     ws, wn = World(WorldConfig(backend="scalar", **cfg), 1), World(WorldConfig(backend="numpy", **cfg), 1)

@@ -56,6 +56,7 @@ def _task(**kw):
     return cp.BatchTask(**base)
 
 
+@pytest.mark.slow
 def test_a_batch_is_deterministic_for_its_seed():
     a, b = cp.run_batch(_task(horizon_s=10.0)), cp.run_batch(_task(horizon_s=10.0))
     c = cp.run_batch(_task(seed=4, horizon_s=10.0))
@@ -69,6 +70,7 @@ def test_a_batch_is_deterministic_for_its_seed():
                {k: v for k, v in rb.items() if not (isinstance(v, float) and math.isnan(v))}
 
 
+@pytest.mark.slow
 def test_pid_and_ie_meet_the_same_sea():
     ie = cp.run_batch(_task(horizon_s=10.0))
     pid = cp.run_batch(_task(horizon_s=10.0, controller="pid"))
@@ -76,6 +78,7 @@ def test_pid_and_ie_meet_the_same_sea():
     assert not np.allclose(ie["series"]["e1_m"][-50:], pid["series"]["e1_m"][-50:])
 
 
+@pytest.mark.slow
 def test_full_landings_in_process_touch_down_within_the_bound():
     out = cp.run_batch(cp.BatchTask(seed=0, sea="paper", persona="ardupilot", controller="ie", gain_file="paper",
                                     batch=2, horizon_s=130.0))
@@ -89,6 +92,7 @@ def test_full_landings_in_process_touch_down_within_the_bound():
     assert out["stats"]["simulated_s"] < 130.0  # the batch ended when every landing was done
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_gives_the_in_process_results():
     distributed = pytest.importorskip("distributed")
     tasks = [_task(horizon_s=10.0, batch=2, batch_index=j, keep_series=False) for j in range(2)]
@@ -103,6 +107,7 @@ def test_dask_local_cluster_gives_the_in_process_results():
     assert local[0]["rows"][0]["world_seed"] != local[1]["rows"][0]["world_seed"]
 
 
+@pytest.mark.slow
 def test_outputs_csv_summary_and_plots(tmp_path):
     res = cp.run_tasks([_task(horizon_s=10.0, batch=2, keep_series=False)], workers=1, progress=False)
     doc = cp.write_outputs(res, tmp_path, plots=True)
@@ -123,6 +128,7 @@ def test_bad_specs_are_rejected():
     assert cp.main(["--workers", "3"]) == 2
 
 
+@pytest.mark.slow
 def test_tasks_split_cells_into_batches():
     t = cp.CampaignSpec(n=5, batch=2, personas=["px4", "ardupilot"], controllers=["ie", "pid"]).tasks()
     assert len(t) == 2 * 2 * 3 and sum(x.batch for x in t) == 20
