@@ -14,9 +14,11 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from companion.mav import mavlink2
+from sitl_bridge.endpoint import DispatchHost
+from sitl_bridge.links import Link
 from sitl_bridge.personas import (
     MAV_RESULT_ACCEPTED,
     MAV_RESULT_DENIED,
@@ -26,10 +28,7 @@ from sitl_bridge.personas import (
     SetpointVerdict,
 )
 from sitl_bridge.systems import ARDUPILOT_DATA_STREAMS, MIN_INTERVAL_US, MSG, MavSystem, interval_us
-
-if TYPE_CHECKING:  # pragma: no cover
-    from sitl_bridge.links import Link
-    from sitl_bridge.server import SitlServer
+from sitl_bridge.telemetry import Telemetry
 
 log = logging.getLogger(__name__)
 
@@ -41,10 +40,15 @@ PARAM_LIST_MIN_PERIOD_S = 1.0
 
 
 class Dispatcher:
-    """The message handlers of one endpoint (the autopilot and the ship)."""
+    """The message handlers of one endpoint (the autopilot and the ship).
 
-    def __init__(self, server: SitlServer) -> None:
+    ``server`` is the endpoint's state (:class:`sitl_bridge.endpoint.DispatchHost`, in practice
+    the :class:`sitl_bridge.server.SitlServer`), ``telemetry`` its encoders (replies, parameter
+    values, messages on request)."""
+
+    def __init__(self, server: DispatchHost, telemetry: Telemetry) -> None:
         self.server = server
+        self.telemetry = telemetry
         self.counters = server.counters
         self._last_param_list_s = -math.inf
 
@@ -135,7 +139,7 @@ class Dispatcher:
             return
         self._last_param_list_s = now
         for name in self.server.persona.params.names():
-            self.server.telemetry.send_param(name)
+            self.telemetry.send_param(name)
 
     def _on_param_request_read(self, msg: Any) -> None:
         if not self.for_autopilot(int(msg.target_system), int(msg.target_component)):
@@ -150,7 +154,7 @@ class Dispatcher:
         if name not in store:
             self.counters.add("param_unknown", warn=True)
             return
-        self.server.telemetry.send_param(name)
+        self.telemetry.send_param(name)
 
     def _on_param_set(self, msg: Any) -> None:
         if not self.for_autopilot(int(msg.target_system), int(msg.target_component)):
@@ -168,14 +172,14 @@ class Dispatcher:
             log.info("parameter %s set to %g", name, store[name])
         else:
             self.counters.add("param_rejected", warn=True)
-        self.server.telemetry.send_param(name)  # the current value, changed or not (both stacks)
+        self.telemetry.send_param(name)  # the current value, changed or not (both stacks)
         self.server.mark_dirty()
 
     def _on_timesync(self, msg: Any) -> None:
         s = self.server
         if int(msg.tc1) == 0:
             if s.ap is not None:
-                s.ap.send(M.MAVLink_timesync_message(s.telemetry.sim_ns(), int(msg.ts1)))
+                s.ap.send(M.MAVLink_timesync_message(self.telemetry.sim_ns(), int(msg.ts1)))
             self.counters.add("timesync_answered")
         else:
             self.counters.add("timesync_replies")
@@ -214,7 +218,7 @@ class Dispatcher:
         s = self.server
         now = s.time_s
         persona = s.persona
-        tm = s.telemetry
+        tm = self.telemetry
         if command == M.MAV_CMD_DO_SET_MODE:
             return persona.command_set_mode(p[0], p[1], p[2], now, s.vehicle_view()), None
         if command == M.MAV_CMD_COMPONENT_ARM_DISARM:
@@ -240,7 +244,7 @@ class Dispatcher:
         if command == M.MAV_CMD_SET_MESSAGE_INTERVAL:
             return self.set_message_interval(s.ship, p[0], p[1])
         if command == M.MAV_CMD_REQUEST_MESSAGE and math.isfinite(p[0]) and int(p[0]) == MSG["ODOMETRY"]:
-            s.telemetry.send_ship_odometry()
+            self.telemetry.send_ship_odometry()
             return MAV_RESULT_ACCEPTED
         return MAV_RESULT_UNSUPPORTED
 
@@ -288,7 +292,7 @@ class Dispatcher:
 
     def _request_message(self, msg_id: float) -> tuple[int, Callable[[], None] | None]:
         s = self.server
-        tm = s.telemetry
+        tm = self.telemetry
         if not math.isfinite(msg_id):
             return MAV_RESULT_DENIED, None
         mid = int(msg_id)

@@ -22,16 +22,22 @@ Modules, each replaceable (this one composes them and runs the loop):
 * :mod:`sitl_bridge.decode` (datagrams to messages, rejections classified),
   :mod:`sitl_bridge.dispatch` (the handlers), :mod:`sitl_bridge.telemetry` (the encoders of
   what is sent), :mod:`sitl_bridge.health` (the counters);
+* :mod:`sitl_bridge.endpoint`: :class:`ServerConfig` and the Protocols through which the
+  dispatcher and the telemetry see the server (it passes itself in; neither imports this
+  module), :mod:`sitl_bridge.inputs` (the bounded inbox: read, decode, dispatch),
+  :mod:`sitl_bridge.linkloop` (the waits on the links, the wake-up pipe),
+  :mod:`sitl_bridge.lockstep` (the links' view of the clock, lockstep's hold schedule);
 * :class:`SitlServer` is the endpoint: it drives the persona, schedules telemetry in simulation
   time and runs the loop under a :class:`sitl_bridge.clock.SimClock`.
 
 Nothing a peer sends stops the loop: garbage, truncated frames, unknown ids, MAVLink 1 frames,
 NaN setpoints and messages for other systems are dropped and counted in :attr:`SitlServer.stats`
 (logged once per kind as they first occur, in a periodic health report and in a summary at the
-end), and the work input causes per loop turn is bounded (:meth:`SitlServer._poll_inputs`): a
-flood delays input, never telemetry. ``docs/safety.md`` lists every rejection and the health
-report (NAMED_VALUE_INT ``rx_bad``, STATUSTEXT). MAVLink 2 signing: :meth:`SitlServer.setup_signing`
-with :mod:`companion.signing`. Link faults: :mod:`sitl_bridge.faults`.
+end), and the work input causes per loop turn is bounded
+(:class:`sitl_bridge.inputs.InputPump`): a flood delays input, never telemetry.
+``docs/safety.md`` lists every rejection and the health report (NAMED_VALUE_INT ``rx_bad``,
+STATUSTEXT). MAVLink 2 signing: :meth:`SitlServer.setup_signing` with :mod:`companion.signing`.
+Link faults: :mod:`sitl_bridge.faults`.
 
 Scheduling (simulation time, integer microseconds): message ``m`` with interval ``I_m`` is due
 at the multiples ``k I_m`` and sent at the first physics step at or after it; messages due at
@@ -44,14 +50,9 @@ from __future__ import annotations
 
 import logging
 import math
-import select
-import socket
-import struct
 import threading
 import time
-from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -60,11 +61,14 @@ from companion.errors import ConfigError
 from companion.mav import mavlink2
 from companion.params import VehicleParams
 from companion.signing import SigningMonitor, setup_signing
-from sitl_bridge.clock import ClockConfig, ClockMode, SimClock
-from sitl_bridge.decode import FrameDecoder
+from sitl_bridge.clock import ClockConfig, SimClock
 from sitl_bridge.dispatch import Dispatcher
+from sitl_bridge.endpoint import ServerConfig
 from sitl_bridge.health import WARN_COUNTERS_PREFIX, Counters, HealthReporter
+from sitl_bridge.inputs import MAX_DATAGRAM_BYTES, InputPump
+from sitl_bridge.linkloop import LinkWaiter
 from sitl_bridge.links import Link, LinkHost, LinkWriter, UdpLink, UdpUrl
+from sitl_bridge.lockstep import ClockLinkHost, HoldSchedule, peek_setpoint
 from sitl_bridge.personas import AutopilotType, Persona, VehicleView, make_persona
 from sitl_bridge.plant import DeckSample, Plant, WorldPlant
 from sitl_bridge.systems import (
@@ -83,103 +87,6 @@ from sitl_bridge.telemetry import Telemetry
 log = logging.getLogger(__name__)
 
 M = mavlink2
-
-SPIN_S = 0.0003
-"""In a paced wait the last 0.3 ms before a telemetry instant are spun, not slept."""
-
-# Bounds on the work that input can cause (a flood must not stall the loop):
-MAX_DATAGRAM_BYTES = 2048
-"""Longer datagrams are not parsed (``rx_bad_oversize``): a MAVLink 2 frame is at most 280 bytes."""
-RX_READ_BATCH = 256
-"""Datagrams read from one link per poll (the rest wait in the kernel's buffer)."""
-RX_INBOX_MAX = 1024
-"""Datagrams read but not yet decoded; beyond, the oldest are dropped (``rx_shed``)."""
-RX_POLL_MAX = 256
-"""Datagrams decoded and handled per poll at most."""
-RX_POLL_BUDGET_S = 0.002
-"""Wall time one poll may spend decoding and handling (and never past the wait's deadline)."""
-HOLD_MIN_INTERVAL_S = 0.01
-"""Lockstep's hold at the start re-sends a stream at most every 10 ms of wall time."""
-
-
-@dataclass(frozen=True)
-class ServerConfig:
-    """Endpoint settings (ids, URLs, rates, the geodetic home for HOME_POSITION)."""
-
-    autopilot: AutopilotType = AutopilotType.PX4
-    url: str = "udpout:127.0.0.1:14540"
-    ship_url: str | None = None
-    sysid: int = 1
-    compid: int = 1
-    ship_sysid: int = 2
-    ship_compid: int = 1
-    ship_odometry_rate_hz: float = 50.0
-    autopilot_rate_hz: float = 100.0
-    start_airborne: bool = True
-    home_lat_deg: float = 47.397742
-    home_lon_deg: float = 8.545594
-    home_alt_m: float = 488.0
-    stats_log_period_s: float = 10.0
-    health_period_s: float = 5.0
-
-    def __post_init__(self) -> None:
-        if not (math.isfinite(self.health_period_s) and self.health_period_s >= 0):
-            raise ConfigError(f"health period {self.health_period_s!r}: expected a number >= 0 "
-                              "(s; 0: no health report)")
-        for name in ("sysid", "ship_sysid"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or not 1 <= v <= 255:
-                raise ConfigError(f"{name.replace('_', '-')} {v!r}: expected an integer in 1..255")
-        if self.sysid == self.ship_sysid:
-            raise ConfigError(f"ship-sysid {self.ship_sysid}: expected a system id other than "
-                              f"the vehicle's ({self.sysid})")
-        for name in ("compid", "ship_compid"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or not 1 <= v <= 255:
-                raise ConfigError(f"{name} {v!r}: expected an integer in 1..255")
-        if not (math.isfinite(self.ship_odometry_rate_hz) and 0 < self.ship_odometry_rate_hz <= 1000):
-            raise ConfigError(f"ship odometry rate {self.ship_odometry_rate_hz!r}: expected a "
-                              "number in (0, 1000] (Hz)")
-        if not (math.isfinite(self.autopilot_rate_hz) and 1 <= self.autopilot_rate_hz <= 1000):
-            raise ConfigError(f"autopilot rate {self.autopilot_rate_hz!r}: expected a number in "
-                              "1..1000 (Hz)")
-        UdpUrl.parse(self.url)
-        if self.ship_url is not None:
-            UdpUrl.parse(self.ship_url)
-
-
-class _ServerLinkHost:
-    """The server as the :class:`sitl_bridge.links.LinkHost` of its links (simulation clock,
-    lockstep hooks)."""
-
-    def __init__(self, server: SitlServer) -> None:
-        self._server = server
-
-    @property
-    def lockstep(self) -> bool:
-        return self._server.clock.mode is ClockMode.LOCKSTEP
-
-    def _deterministic(self) -> bool:
-        return self._server.clock.mode in (ClockMode.LOCKSTEP, ClockMode.SELFSTEP)
-
-    def now_sim_s(self) -> float:
-        s = self._server
-        t = s.time_s
-        if self._deterministic():
-            return t
-        mapped = s.clock.sim_at_wall(s._wall())
-        return t if mapped is None else min(t, mapped)
-
-    def wall_at_sim_s(self, sim_s: float) -> float | None:
-        if self._deterministic():
-            return None  # the world stops at the instant (next_event_sim_s) instead
-        return self._server.clock.wall_at_sim(sim_s)
-
-    def frame_delivered(self, frame_ms: int) -> None:
-        self._server.clock.begin_frame(int(frame_ms))
-
-    def setpoint_seen(self, data: bytes) -> None:
-        self._server._setpoint_seen(data)
 
 
 class SitlServer:
@@ -209,8 +116,8 @@ class SitlServer:
         self.ship: MavSystem | None = None
         self.counters = Counters()
         self.telemetry = Telemetry(self)
-        self.dispatcher = Dispatcher(self)
-        self._decoders: dict[int, FrameDecoder] = {}
+        self.dispatcher = Dispatcher(self, self.telemetry)
+        self._inputs = InputPump(self.counters, self.dispatcher.dispatch, wall)
         self._step_us = int(round(plant.physics_dt_s * 1e6))
         if self._step_us <= 0 or abs(self._step_us - plant.physics_dt_s * 1e6) > 1e-6:
             raise ConfigError(f"physics step {plant.physics_dt_s!r} s: expected a whole number "
@@ -223,8 +130,6 @@ class SitlServer:
         self._armed_applied: bool | None = None
         self.home_ned_m = np.zeros(3)
         self._stop = threading.Event()
-        self._wake_r: socket.socket | None = None
-        self._wake_w: socket.socket | None = None
         self._opened = False
         self._started = False
         self._last_stats_log_wall = 0.0
@@ -232,10 +137,10 @@ class SitlServer:
         self._signing_key: bytes | None = None
         self._allow_unsigned: Callable[[Any, int], bool] | None = None
         self._monitors: list[SigningMonitor] = []
-        self._host = _ServerLinkHost(self)
+        self._host = ClockLinkHost(self.clock, lambda: self.time_s, wall, self._setpoint_seen)
         self._frames_deferred = False
-        self._inbox: deque[tuple[Link, bytes]] = deque()
-        self._hold_due: dict[tuple[str, str], float] | None = None
+        self._hold = HoldSchedule()
+        self._waiter = LinkWaiter(self._stop, wall, self._inputs.poll)
         self._sim_time_links = False
         self._health = HealthReporter(config.health_period_s, self._steps * self._step_us)
 
@@ -288,7 +193,7 @@ class SitlServer:
                               {"HEARTBEAT": 1.0, "ODOMETRY": cfg.ship_odometry_rate_hz},
                               SHIP_STREAMS)
         for link in self._unique_links():
-            self._decoders[id(link)] = FrameDecoder(self.counters, cfg.sysid, cfg.compid)
+            self._inputs.add_link(link, cfg.sysid, cfg.compid)
         self._frames_deferred = bool(getattr(self.links["autopilot"], "defers_frames", False))
         self._sim_time_links = any(getattr(link, "defers_frames", False)
                                    for link in self._unique_links())
@@ -299,9 +204,7 @@ class SitlServer:
         self.clock_frames_check()
         if self._signing_key is not None:
             self._apply_signing()
-        self._wake_r, self._wake_w = socket.socketpair()
-        self._wake_r.setblocking(False)
-        self._wake_w.setblocking(False)
+        self._waiter.open()
         self._opened = True
         log.info("sitl-bridge %s: autopilot %d/%d on %s, ship %d/%d on %s",
                  self.persona.autopilot_type.value, cfg.sysid, cfg.compid, cfg.url,
@@ -332,7 +235,7 @@ class SitlServer:
                 sysm.setup_signing(key)
         self._monitors = [setup_signing(dec.parser, key, 0, allow_unsigned=self._allow_unsigned,
                                         sign_outgoing=False)
-                          for dec in self._decoders.values()]
+                          for dec in self._inputs.decoders.values()]
 
     def _unique_links(self) -> list[Link]:
         out: list[Link] = []
@@ -351,11 +254,8 @@ class SitlServer:
             self.recorder = None
         for link in self._unique_links():
             link.close()
-        self._inbox.clear()
-        for s in (self._wake_r, self._wake_w):
-            if s is not None:
-                s.close()
-        self._wake_r = self._wake_w = None
+        self._inputs.clear()
+        self._waiter.close()
         if self._opened:
             log.info("sitl-bridge stopped at t=%.3f s: %s", self.time_s, self.stats)
         self._opened = False
@@ -363,12 +263,7 @@ class SitlServer:
     def request_stop(self) -> None:
         """Ask :meth:`run` to return (thread- and signal-handler-safe)."""
         self._stop.set()
-        w = self._wake_w
-        if w is not None:
-            try:
-                w.send(b"x")
-            except OSError:
-                pass
+        self._waiter.wake()
 
     @property
     def stats(self) -> dict[str, int]:
@@ -437,7 +332,7 @@ class SitlServer:
             self._hold_turn(now_us)
             if self.clock.holding or self._stop.is_set():
                 return  # the world stays at its start time
-            self._hold_due = None
+            self._hold.reset()
             self._dirty = True  # the start instant's control runs (and is recorded) once, now
         if self.clock.waiting:
             self._wait(self.clock.frame_deadline(), lockstep=True)
@@ -448,7 +343,7 @@ class SitlServer:
             # setpoint): what the peer sends after a frame's setpoint acts at the next frame's
             # instant, whatever the wall-clock timing of its arrival. A link that delivers on
             # simulation time (faults) is read at every instant it stops the world at.
-            self._poll_inputs()
+            self._inputs.poll(self._unique_links())
         if self._dirty or now_us >= self._next_ctrl_us:
             self._control(now_us)
         next_us = self._next_event_us(now_us)
@@ -482,7 +377,7 @@ class SitlServer:
     def _hold_turn(self, now_us: int) -> None:
         """One turn of lockstep's hold at the start (:attr:`SimClock.holding`): re-send the
         start instant's telemetry of every enabled stream at its nominal interval scaled by
-        ``speedup`` on the wall clock (at most every :data:`HOLD_MIN_INTERVAL_S`), run the
+        ``speedup`` on the wall clock (:class:`sitl_bridge.lockstep.HoldSchedule`), run the
         autopilot's update if a command arrived (not recorded: the record's first sample is
         taken once, when the hold ends), and read inputs until the next re-send or the first
         setpoint, which ends the hold (the inputs after it wait for the first frame)."""
@@ -490,35 +385,13 @@ class SitlServer:
         if ap is None or ship is None:
             return
         now = self._wall()
-        speed = max(self.clock.config.speedup, 1e-9)
-        table = self._hold_due if self._hold_due is not None else {}
-        first = self._hold_due is None
-        due_ap: set[str] = set()
-        due_ship: set[str] = set()
-        live: set[tuple[str, str]] = set()
-        for tag, sysm, due in (("ap", ap, due_ap), ("ship", ship, due_ship)):
-            for st in sysm.streams.values():
-                if st.interval_us is None or st.next_due_us <= now_us:
-                    continue  # off, or not yet sent at this instant (send_due sends it)
-                key = (tag, st.name)
-                live.add(key)
-                iv = max(st.interval_us * 1e-6 / speed, HOLD_MIN_INTERVAL_S)
-                t_due = table.get(key)
-                if t_due is None or first:
-                    table[key] = now + iv  # the instant's message has just gone out
-                elif t_due <= now:
-                    due.add(st.name)
-                    table[key] = max(t_due + iv, now)
-        for key in list(table):
-            if key not in live:
-                del table[key]
-        self._hold_due = table
+        due_ap, due_ship, deadline = self._hold.turn(ap, ship, now_us, now,
+                                                     self.clock.config.speedup)
         if due_ap or due_ship:
             self.telemetry.send_streams(due_ap, due_ship, now_us, advance=False)
             self.counters.add("lockstep_hold_resends")
         if self._dirty:
             self._control(now_us, record=False)
-        deadline = min(table.values()) if table else now + HOLD_MIN_INTERVAL_S
         self._wait(max(deadline, now), lockstep=True, until=lambda: not self.clock.holding)
 
     def _control(self, now_us: int, record: bool = True) -> None:
@@ -546,53 +419,7 @@ class SitlServer:
         done: Callable[[], bool] | None = None
         if lockstep:
             done = until if until is not None else (lambda: not self.clock.waiting)
-        links = self._unique_links()
-        maybe = [lk.fileno() for lk in links]
-        pollable = all(f is not None for f in maybe)  # a link without a socket is polled at 1 kHz
-        fds: list[int] = [f for f in maybe if f is not None]
-        if self._wake_r is not None:
-            fds.append(self._wake_r.fileno())
-        while not self._stop.is_set():
-            self._poll_inputs(None if lockstep else deadline_wall_s, stop=done)
-            if done is not None and done():
-                return
-            now = self._wall()
-            for link in links:
-                link.service(now)
-            limit = deadline_wall_s
-            for link in links:
-                ev = link.next_event_wall_s()
-                if ev is not None:
-                    limit = min(limit, ev)
-            timeout = limit - now
-            if timeout <= 0:
-                if limit >= deadline_wall_s:
-                    return
-                continue
-            if not pollable:
-                timeout = min(timeout, 0.001)
-            if not lockstep and limit >= deadline_wall_s:
-                # wake SPIN_S early and spin to the deadline: the timer slack of select()
-                # (~0.1 ms) would otherwise land on every telemetry instant
-                if timeout <= SPIN_S:
-                    continue
-                timeout -= SPIN_S
-            try:
-                ready, _, _ = select.select(fds, [], [], timeout)
-            except (OSError, ValueError):
-                time.sleep(min(timeout, 0.001))
-                ready = []
-            if ready:
-                self._drain_wake()
-
-    def _drain_wake(self) -> None:
-        if self._wake_r is None:
-            return
-        try:
-            while self._wake_r.recv(64):
-                pass
-        except (BlockingIOError, OSError):
-            pass
+        self._waiter.wait(self._unique_links(), deadline_wall_s, done)
 
     def _log_stats(self, force: bool = False) -> None:
         now = self._wall()
@@ -611,67 +438,14 @@ class SitlServer:
         for link in self._unique_links():
             link.service(now)
 
-    def _poll_inputs(self, deadline_wall_s: float | None = None,
-                     stop: Callable[[], bool] | None = None) -> None:
-        """Read what the links have (at most :data:`RX_READ_BATCH` each) into the inbox, then
-        decode and handle from it for at most :data:`RX_POLL_MAX` datagrams and
-        :data:`RX_POLL_BUDGET_S` of wall time (and not past ``deadline_wall_s``): a flood
-        delays inputs, it cannot delay telemetry. At least one datagram is handled per call;
-        when the inbox is full the oldest datagram is dropped (``rx_shed``). ``stop()`` true
-        after a datagram (lockstep: the frame's setpoint has released the world) leaves the
-        rest in the inbox."""
-        inbox = self._inbox
-        c = self.counters
-        for link in self._unique_links():
-            for data in link.recv(RX_READ_BATCH):
-                if len(inbox) >= RX_INBOX_MAX:
-                    inbox.popleft()
-                    c.add("rx_shed", warn=True)
-                inbox.append((link, data))
-        if not inbox:
-            return
-        end = self._wall() + RX_POLL_BUDGET_S
-        if deadline_wall_s is not None:
-            end = min(end, deadline_wall_s)
-        n = 0
-        while inbox and n < RX_POLL_MAX:
-            link, data = inbox.popleft()
-            self.handle_datagram(data, link)
-            n += 1
-            if stop is not None and stop():
-                break
-            if self._wall() >= end:
-                break
-
     def handle_datagram(self, data: bytes, link: Link | None = None) -> None:
         """Decode one datagram and dispatch every message in it. Never raises."""
-        c = self.counters
-        c.add("rx_datagrams")
-        if len(data) > MAX_DATAGRAM_BYTES:
-            c.add("rx_bad_oversize", warn=True)
-            return
-        link = link or self.links.get("autopilot")
-        dec = self._decoders.get(id(link)) if link is not None else None
-        if dec is None:
-            return
-        assert link is not None
-        for msg in dec.decode(data):
-            try:
-                self.dispatcher.dispatch(msg, link)
-            except Exception:  # noqa: BLE001 - a handler bug must not stop the simulator
-                c.add("rx_handler_errors", warn=True)
-                log.exception("handler failed for %s", msg.get_type())
+        self._inputs.handle_datagram(data, link or self.links.get("autopilot"))
 
     def _setpoint_seen(self, data: bytes) -> None:
         """A SET_ATTITUDE_TARGET that a fault link holds back or drops: in lockstep it still
         answers the frame (header and payload peeked, not validated; a timing hint only)."""
-        if len(data) < 14 or data[0] != 0xFD:
-            return
-        payload = bytes(data[10:10 + data[1]]).ljust(39, b"\x00")
-        time_boot_ms = struct.unpack_from("<I", payload, 0)[0]
-        if payload[36] in (0, self.config.sysid):
-            self.counters.add("lockstep_setpoints_in_flight")
-            self.clock.on_setpoint(time_boot_ms, self.time_s)
+        peek_setpoint(data, self.config.sysid, self.counters, self.clock, self.time_s)
 
     # -- health ----------------------------------------------------------------------------------
     def _health_tick(self, now_us: int) -> None:

@@ -11,17 +11,15 @@ frame: deck ODOMETRY, ATTITUDE_QUATERNION, LOCAL_POSITION_NED last).
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from companion.frames import euler_from_quat, ned_to_frd
 from companion.mav import mavlink2
+from sitl_bridge.endpoint import EndpointState
 from sitl_bridge.personas import AutopilotType
 from sitl_bridge.systems import STREAM_ORDER, Stream
-
-if TYPE_CHECKING:  # pragma: no cover
-    from sitl_bridge.server import SitlServer
 
 M = mavlink2
 UINT32 = 2**32
@@ -34,9 +32,12 @@ def q_tuple(q: Any) -> tuple[float, float, float, float]:
 
 
 class Telemetry:
-    """The encoders of the endpoint's outgoing messages (one per server)."""
+    """The encoders of the endpoint's outgoing messages (one per server).
 
-    def __init__(self, server: SitlServer) -> None:
+    ``server`` is what they read of the endpoint (:class:`sitl_bridge.endpoint.EndpointState`,
+    in practice the :class:`sitl_bridge.server.SitlServer`)."""
+
+    def __init__(self, server: EndpointState) -> None:
         self.server = server
 
     def sim_ns(self) -> int:
