@@ -169,6 +169,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "disarmed on the pad")
     w.add_argument("--initial-pos", type=_triple, default=(1.0, 1.0, -10.0),
                    help="start position N,E,D in the local NED frame (m)")
+    w.add_argument("--estimator-error", choices=("off", "px4", "ardupilot"), default="off",
+                   help="the autopilot's EKF-like estimator error on LOCAL_POSITION_NED and "
+                        "ATTITUDE_QUATERNION (sitl_bridge.estimator_error defaults); off: the truth "
+                        "plus white noise")
     f = p.add_argument_group(
         "link faults (docs/safety.md; times are simulation time, deterministic in lockstep)")
     f.add_argument("--faults", default=None, metavar="FILE.yaml",
@@ -229,6 +233,7 @@ def build(args: argparse.Namespace, links: dict[str, Any] | None = None) -> tupl
         make_allow_unsigned_callback,
     )
     from sitl_bridge.clock import ClockConfig, ClockMode, SimClock
+    from sitl_bridge.estimator_error import estimator_error_preset
     from sitl_bridge.faults import wrap_links
     from sitl_bridge.links import UdpLink
     from sitl_bridge.personas import AutopilotType
@@ -260,7 +265,8 @@ def build(args: argparse.Namespace, links: dict[str, Any] | None = None) -> tupl
                            deck_mode=args.deck, wind_direction_from_rad=math.radians(args.wind_from_deg),
                            initial_pos_ned_m=tuple(args.initial_pos),
                            start="hover" if args.start == "airborne" else "landed",
-                           seed=args.seed, **kw)
+                           seed=args.seed, estimator_error=estimator_error_preset(
+                               getattr(args, "estimator_error", "off")), **kw)
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     steps = 1e6 / args.physics_rate_hz

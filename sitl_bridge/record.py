@@ -25,6 +25,14 @@ Arrays (``T`` samples, ``B`` members; ``members`` may select a subset of the bat
     cmd_angle_boost (T, B)   -- the inner setpoint the world held
     armed, landed (T, B) bool; landed_state (T, B) int
     extra_<name> for arrays passed to :meth:`GroundTruthRecorder.sample` as ``extra``
+
+With the world's estimator error on (``WorldConfig.estimator_error``, see
+:mod:`sitl_bridge.estimator_error`) also (:data:`ESTIMATOR_FIELDS`)::
+
+    est_pos_ned_m, est_vel_ned_m_s (T, B, 3); est_q_ned_to_frd (T, B, 4) -- the autopilot's
+        estimate (truth + estimator error, without the white sensor noise of the frame)
+    est_err_pos_ned_m, est_err_vel_ned_m_s (T, B, 3); est_err_att_rad (T, B, 3) (roll, pitch,
+        yaw) -- the estimator error itself (estimate - truth)
 """
 
 from __future__ import annotations
@@ -42,7 +50,7 @@ import numpy as np
 
 from companion.errors import ShipLandingError
 
-__all__ = ["RecordError", "GroundTruthRecorder", "load_record", "FIELDS"]
+__all__ = ["RecordError", "GroundTruthRecorder", "load_record", "FIELDS", "ESTIMATOR_FIELDS"]
 
 log = logging.getLogger(__name__)
 
@@ -54,6 +62,12 @@ FIELDS = (
     "armed", "landed", "landed_state",
 )
 """Per-sample arrays besides ``time_s`` (module docstring)."""
+
+ESTIMATOR_FIELDS = (
+    "est_pos_ned_m", "est_vel_ned_m_s", "est_q_ned_to_frd",
+    "est_err_pos_ned_m", "est_err_vel_ned_m_s", "est_err_att_rad",
+)
+"""Per-sample arrays of the estimator error, present only when the world's model is on."""
 
 
 class RecordError(ShipLandingError, RuntimeError):
@@ -179,6 +193,15 @@ class GroundTruthRecorder:
         row["armed"] = self._sel(w.armed)
         row["landed"] = self._sel(w.landed)
         row["landed_state"] = self._sel(w.landed_state)
+        err = getattr(w, "estimator_error", None)
+        if err is not None:
+            est = w.estimated_vehicle()
+            row["est_pos_ned_m"] = self._sel(est.pos_ned_m)
+            row["est_vel_ned_m_s"] = self._sel(est.vel_ned_m_s)
+            row["est_q_ned_to_frd"] = self._sel(est.q_ned_to_frd)
+            row["est_err_pos_ned_m"] = self._sel(err.pos_ned_m)
+            row["est_err_vel_ned_m_s"] = self._sel(err.vel_ned_m_s)
+            row["est_err_att_rad"] = self._sel(err.att_rad)
         for k, v in (extra or {}).items():
             row[f"extra_{k}"] = np.array(v)
         for k, v in row.items():

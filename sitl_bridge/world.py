@@ -4,8 +4,10 @@
 :mod:`sitl_bridge.flight_control` (the attitude / rate loop, run at every physics step),
 :mod:`sitl_bridge.deck` (:class:`~sitl_bridge.deck.DeckHeave`, eq. 32, or
 :class:`~sitl_bridge.deck.StochasticDeck`), :mod:`sitl_bridge.wind` (eqs. 34-35),
-:mod:`sitl_bridge.noise` (the measurement noise n = E w_n) and :mod:`sitl_bridge.contact` (pad,
-gear, events) for a batch of B independent landings (B = 1 for the server).
+:mod:`sitl_bridge.noise` (the measurement noise n = E w_n), optionally
+:mod:`sitl_bridge.estimator_error` (the autopilot's EKF-like estimator error on what it reports,
+``WorldConfig.estimator_error``, off by default) and :mod:`sitl_bridge.contact` (pad, gear,
+events) for a batch of B independent landings (B = 1 for the server).
 
 Frames and geometry: local NED with its origin at mean sea level; the pad's centre at
 ``pad_center_ne_m`` (default (0, 0)), its surface ``pad_above_deck_m`` (paper: 1 m) above the
@@ -39,6 +41,7 @@ from companion.constants import GRAVITY_M_S2
 from companion.errors import ConfigError
 from sitl_bridge.contact import ContactEvent, PadContact
 from sitl_bridge.deck import DeckHeave, StochasticDeck
+from sitl_bridge.estimator_error import EstimatorError, EstimatorErrorState, apply_attitude_error
 from sitl_bridge.flight_control import (
     AttitudeController,
     InnerSetpoint,
@@ -116,6 +119,11 @@ class World(StepKernels):
                          rng_wind, batch=b)
         self.noise = SensorNoise(rng_noise, bound=cfg.noise_bound, planar_sigma_m=cfg.planar_noise_sigma_m,
                                  planar_vel_sigma_m_s=cfg.planar_vel_noise_sigma_m_s, batch=b)
+        # the estimator error's generator: a fourth child, spawned only when the model is on (the
+        # deck's, the wind's and the noise's streams do not depend on it)
+        self.estimator: EstimatorError | None = None
+        if cfg.estimator_error is not None:
+            self.estimator = EstimatorError(cfg.estimator_error, root.spawn(1)[0], b)
         self.contact = PadContact(v, cfg.contact_params, b, cfg.pad_center_ne_m)
         self.mixer = Mixer(v)
         self._stepper = RigidBodyStepper(v, b, self.dt_s)
@@ -191,7 +199,9 @@ class World(StepKernels):
     @property
     def state(self) -> Array:
         """A copy of the (B, 17) state (layout of :mod:`sitl_bridge.vehicle`)."""
-        return np.ascontiguousarray(self._stepper.x.T)
+        # np.array, not np.ascontiguousarray: for B = 1 the transpose is already contiguous and
+        # ascontiguousarray would return a live view
+        return np.array(self._stepper.x.T, order="C")
 
     def set_state(self, state: ArrayLike) -> None:
         """Replace the vehicle state ((17,) broadcast or (B, 17)); quaternions are normalised."""
@@ -259,6 +269,8 @@ class World(StepKernels):
             self._run_numpy(setpoint, n, t0, wind_acc, pad_z, pad_v, active)
         self._k += n
         self._deck_now = (pad_z[n], pad_v[n], heave[n], rate[n], acc[n])
+        if self.estimator is not None:
+            self.estimator.advance(n * self.dt_s)
         self._after_step()
 
     def _after_step(self) -> None:
@@ -306,14 +318,39 @@ class World(StepKernels):
             self._noise_vertical = self.noise.sample_vertical()
             self._noise_k = self._k
 
-    def measured_vehicle(self) -> VehicleMeasurement:
-        """Planar position and velocity with noise (one draw per time step), the rest exact."""
-        self._draw_noise()
+    @property
+    def estimator_error(self) -> EstimatorErrorState | None:
+        """The autopilot's estimator error now (reported - true), None when the model is off."""
+        return None if self.estimator is None else self.estimator.state
+
+    def estimated_vehicle(self) -> VehicleMeasurement:
+        """The autopilot's estimate without the white sensor noise: the truth plus the estimator
+        error (position, velocity, attitude; the body rates exact); the truth when the model is off.
+        Draws nothing (the ground-truth record calls it)."""
         s = self.state
-        pos, vel = s[:, 0:3].copy(), s[:, 3:6].copy()
-        pos[:, 0:2] += self._noise_planar[:, 0:2]
-        vel[:, 0:2] += self._noise_planar[:, 2:4]
-        return VehicleMeasurement(pos, vel, s[:, 6:10].copy(), s[:, 10:13].copy())
+        pos, vel, q = s[:, 0:3].copy(), s[:, 3:6].copy(), s[:, 6:10].copy()
+        if self.estimator is not None:
+            e = self.estimator.state
+            pos += e.pos_ned_m
+            vel += e.vel_ned_m_s
+            q = apply_attitude_error(q, e.att_rad)
+        return VehicleMeasurement(pos, vel, q, s[:, 10:13].copy())
+
+    def measured_vehicle(self) -> VehicleMeasurement:
+        """What the autopilot reports: :meth:`estimated_vehicle` with the planar white noise on
+        its position and velocity (one draw per time step); with the model off, the truth with
+        that noise, the vertical channel and the attitude exact."""
+        self._draw_noise()
+        if self.estimator is None:
+            s = self.state
+            pos, vel = s[:, 0:3].copy(), s[:, 3:6].copy()
+            pos[:, 0:2] += self._noise_planar[:, 0:2]
+            vel[:, 0:2] += self._noise_planar[:, 2:4]
+            return VehicleMeasurement(pos, vel, s[:, 6:10].copy(), s[:, 10:13].copy())
+        m = self.estimated_vehicle()
+        m.pos_ned_m[:, 0:2] += self._noise_planar[:, 0:2]
+        m.vel_ned_m_s[:, 0:2] += self._noise_planar[:, 2:4]
+        return m
 
     def measured_deck(self) -> DeckMeasurement:
         """The pad with the relative-measurement noise on its height and vertical speed (bound E)."""

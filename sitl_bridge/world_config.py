@@ -17,6 +17,7 @@ import numpy as np
 from companion.errors import ConfigError
 from companion.params import VehicleParams, load_vehicle
 from sitl_bridge.attitude_control import AttitudeGains
+from sitl_bridge.estimator_error import EstimatorErrorParams
 from sitl_bridge.gear import ContactParams
 from sitl_bridge.noise import PAPER_NOISE_BOUND
 from sitl_bridge.sea import SeaState, paper_sea
@@ -50,6 +51,9 @@ class WorldConfig:
         attitude_gains: the simulated autopilot's attitude / rate gains.
         backend: ``"auto"``, ``"numpy"`` or ``"scalar"`` (B = 1 only).
         seed: seeds the deck, the wind and the noise (children of ``default_rng(seed)``).
+        estimator_error: the autopilot's estimator error on what it reports
+            (:mod:`sitl_bridge.estimator_error`; a fourth child of the seed), None (default): off,
+            the reported state is the truth plus today's white noise.
     """
 
     vehicle: VehicleParams = field(default_factory=load_vehicle)
@@ -75,6 +79,7 @@ class WorldConfig:
     attitude_gains: AttitudeGains = field(default_factory=AttitudeGains)
     backend: str = "auto"
     seed: int = 0
+    estimator_error: EstimatorErrorParams | None = None
 
     def __post_init__(self) -> None:
         def bad(name: str, expected: str) -> ConfigError:
@@ -127,6 +132,8 @@ class WorldConfig:
             raise bad("backend", "'auto', 'numpy' or 'scalar'")
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
             raise bad("seed", "an integer >= 0")
+        if self.estimator_error is not None and not isinstance(self.estimator_error, EstimatorErrorParams):
+            raise bad("estimator_error", "None or a sitl_bridge.estimator_error.EstimatorErrorParams")
 
     @property
     def dt_s(self) -> float:

@@ -57,7 +57,9 @@ class DeckTruth:
 @dataclass(frozen=True)
 class VehicleMeasurement:
     """What the vehicle's own sensors report: planar position and velocity with noise, the
-    vertical channel and the attitude exact (the relative-height noise is on the deck side)."""
+    vertical channel and the attitude exact (the relative-height noise is on the deck side);
+    with ``WorldConfig.estimator_error`` on, position, velocity and attitude also carry the
+    autopilot's estimator error (:mod:`sitl_bridge.estimator_error`)."""
 
     pos_ned_m: Array
     vel_ned_m_s: Array

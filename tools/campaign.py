@@ -83,6 +83,7 @@ PROG = "campaign"
 MAX_WORKERS = 2
 PERSONAS = ("px4", "ardupilot")
 SEA_CHOICES = ("paper", "3", "4", "5", "6", "7")
+ESTIMATOR_ERROR_CHOICES = ("off", "px4", "ardupilot", "persona")
 
 CSV_COLUMNS: tuple[str, ...] = (
     "landing", "seed", "world_seed", "batch_index", "member", "sea_state", "wind_kt", "persona", "controller",
@@ -284,6 +285,9 @@ class BatchTask:
     wind_kt: float | None = None
     pid: dict[str, float] | None = None
     keep_series: bool = False
+    estimator_error: str = "off"
+    """The autopilot's estimator error: ``off``, ``px4``, ``ardupilot`` or ``persona`` (the
+    batch's persona's own defaults, :mod:`sitl_bridge.estimator_error`)."""
 
     @property
     def world_seed(self) -> int:
@@ -314,6 +318,7 @@ def _sea_and_wind(sea: str, wind_kt: float | None) -> tuple[Any, float]:
 
 def run_batch(task: BatchTask, progress: Callable[[float], None] | None = None) -> dict[str, Any]:
     """Fly one batch; returns ``{"rows": [dict per landing], "stats": {...}, "series": ... (optional)}``."""
+    from sitl_bridge.estimator_error import estimator_error_preset
     from sitl_bridge.flight_control import InnerSetpoint  # noqa: F401 - the setpoint type of World.step
     from sitl_bridge.world import World, WorldConfig
 
@@ -323,8 +328,9 @@ def run_batch(task: BatchTask, progress: Callable[[float], None] | None = None) 
     gains: GainSet = load_gain_file(resolve_gain_file(task.gain_file, task.sea))
     sea, wind_m_s = _sea_and_wind(task.sea, task.wind_kt)
     b = int(task.batch)
+    est = task.persona if task.estimator_error == "persona" else task.estimator_error
     world = World(WorldConfig(vehicle=vehicle, sea=sea, deck_mode=task.deck, wind_mean_m_s=wind_m_s,
-                              seed=task.world_seed), batch=b)
+                              seed=task.world_seed, estimator_error=estimator_error_preset(est)), batch=b)
     pt = PersonaThrust(task.persona, vehicle)
     pid = PIDGains(**task.pid) if task.pid else None
     ctrl = make_controller(task.controller, gains, vehicle, profile, pt.thrust_mapping(vehicle.mass_kg), (b,), pid=pid)
@@ -463,6 +469,7 @@ class CampaignSpec:
     deck: str = "sines"
     wind_kt: float | None = None
     pid: dict[str, float] | None = None
+    estimator_error: str = "off"
 
     def tasks(self) -> list[BatchTask]:
         if self.n < 1:
@@ -484,6 +491,9 @@ class CampaignSpec:
                 raise CampaignError(f"controller {c!r}: expected one of {', '.join(CONTROLLERS)}")
         if self.deck not in ("sines", "stochastic"):
             raise CampaignError(f"--deck {self.deck!r}: expected sines or stochastic")
+        if self.estimator_error not in ESTIMATOR_ERROR_CHOICES:
+            raise CampaignError(f"--estimator-error {self.estimator_error!r}: expected one of "
+                                f"{', '.join(ESTIMATOR_ERROR_CHOICES)}")
         for gspec in self.gain_files:
             for s in self.seas:
                 path = resolve_gain_file(gspec, s)
@@ -505,7 +515,8 @@ class CampaignSpec:
                                                  batch=bsz, batch_index=j, first_landing=first,
                                                  horizon_s=self.horizon_s, full_horizon=self.full_horizon,
                                                  deck=self.deck, wind_kt=self.wind_kt,
-                                                 pid=pid if c == "pid" else None))
+                                                 pid=pid if c == "pid" else None,
+                                                 estimator_error=self.estimator_error))
                             first += bsz
                             j += 1
         return out
@@ -807,6 +818,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="output directory (default ./runs/campaign-<time>)")
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--estimator-error", choices=ESTIMATOR_ERROR_CHOICES, default="off",
+                   help="the autopilot's estimator error (sitl_bridge.estimator_error): off, the px4 or "
+                        "ardupilot defaults, or persona (each cell's persona's own)")
     return p
 
 
@@ -822,7 +836,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     spec = CampaignSpec(n=a.n, seed=a.seed, seas=_csv_list(a.sea_states), personas=_csv_list(a.personas),
                         controllers=_csv_list(a.controllers), gain_files=_csv_list(a.gains), batch=a.batch,
-                        horizon_s=a.horizon, full_horizon=a.full_horizon, deck=a.deck, wind_kt=a.wind_kt)
+                        horizon_s=a.horizon, full_horizon=a.full_horizon, deck=a.deck, wind_kt=a.wind_kt,
+                        estimator_error=a.estimator_error)
     try:
         tasks = spec.tasks()
     except (ConfigError, OSError, ValueError) as exc:
@@ -838,6 +853,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     wall = time.perf_counter() - t0
     doc = write_outputs(results, out, plots=not a.no_plots)
     doc["wall_s"] = wall
+    doc["estimator_error"] = a.estimator_error
     (out / "summary.json").write_text(json.dumps(doc, indent=2, default=float), encoding="utf-8")
     n_land = sum(len(r["rows"]) for r in results)
     print(f"{n_land} landings in {wall:.1f} s ({n_land / wall:.2f} landings/s) -> {out}")

@@ -75,6 +75,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--wind-kt", type=float, default=None, help="mean wind (kt) (default: the paper's 15.4 m/s)")
     p.add_argument("--seed", type=int, default=1, help="seed of the sea, the wind and the noise")
     p.add_argument("--autopilot-type", choices=("px4", "ardupilot"), default="px4", help="the simulated firmware")
+    p.add_argument("--estimator-error", choices=("off", "px4", "ardupilot"), default="off",
+                   help="the simulated autopilot's estimator error (sitl-bridge --estimator-error)")
     p.add_argument("--gains", default=None, help="gain file (default: gains/paper_ss6.yaml)")
     p.add_argument("--controller", choices=("ie", "pid"), default="ie",
                    help="the companion's altitude law: ie (invariant ellipsoid) or pid (the baseline)")
@@ -201,6 +203,8 @@ def run(args: argparse.Namespace) -> int:
         sim += ["--lockstep-timeout", f"{LOCKSTEP_TIMEOUT_S:g}"]
     if args.wind_kt is not None:
         sim += ["--wind-kt", f"{args.wind_kt:g}"]
+    if args.estimator_error != "off":
+        sim += ["--estimator-error", args.estimator_error]
     comp = [sys.executable, "-m", "companion", "--autopilot", f"udpin:127.0.0.1:{port}", "--gains", str(gains_path),
             "--autopilot-type", args.autopilot_type, "--controller", args.controller,
             "--log", str(out / lm.RUN_COMPANION_DIR),
