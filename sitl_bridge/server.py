@@ -392,7 +392,20 @@ class SitlServer:
             self.counters.add("lockstep_hold_resends")
         if self._dirty:
             self._control(now_us, record=False)
-        self._wait(max(deadline, now), lockstep=True, until=lambda: not self.clock.holding)
+        # a command handled here may make a stream due at the start instant (a rate change at
+        # t = 0, Stream.set_interval): return at once, so that the loop's send_due sends it at
+        # t = 0 before any later input is handled. Waiting for the next re-send instant instead
+        # made it a race on the wall clock: the first setpoint could end the hold first, and the
+        # stream (the frame, if it is LOCAL_POSITION_NED) then went out at the first physics
+        # step, an extra lockstep frame at t = 1 ms (a seeded landing then depended on the
+        # machine's speed: touchdown 78.985 s on a quiet machine, 78.843 s on a loaded one)
+        self._wait(max(deadline, now), lockstep=True,
+                   until=lambda: not self.clock.holding or self._due_at(now_us))
+
+    def _due_at(self, now_us: int) -> bool:
+        """A stream of the autopilot or the ship is due at ``now_us`` (not yet sent there)."""
+        return any(bool(sysm.due(now_us)) for sysm in (self.ap, self.ship) if sysm is not None)
+
 
     def _control(self, now_us: int, record: bool = True) -> None:
         view = self.vehicle_view()

@@ -182,6 +182,24 @@ def test_lockstep_frame_order_and_release():
     assert st["lockstep_timeouts"] <= 1
 
 
+def test_lockstep_rate_change_in_the_hold_goes_out_at_t0_before_the_first_setpoint():
+    """A SET_MESSAGE_INTERVAL handled while the world is held at t = 0 makes the stream due at
+    t = 0 again: it goes out at t = 0 before the next input is handled, even if the first
+    setpoint is already waiting behind it (a fast companion), not at the first physics step (an
+    extra frame at t = 1 ms that made a seeded landing depend on the wall clock)."""
+    with running(lockstep_timeout_s=1.0) as (srv, comp, _):
+        comp.expect("LOCAL_POSITION_NED", from_ap)  # the t = 0 frame
+        comp.conn.mav.command_long_send(1, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                        M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 20000, 0, 0, 0, 0, 0)
+        comp.send_setpoint(0)  # at once, behind the command: the hold ends on it
+        comp.streaming = True
+        comp.log.clear()
+        comp.pump(timeout=0.5)
+        lpn = [m.time_boot_ms for m in comp.log if m.get_type() == "LOCAL_POSITION_NED" and from_ap(m)]
+    assert lpn[0] == 0, lpn[:5]  # the rate change's t = 0 frame, before the world moved
+    assert len(lpn) > 10 and all(t % 20 == 0 for t in lpn), lpn[:5]
+
+
 def test_ardupilot_streams_only_heartbeat_until_asked():
     with running(autopilot=AutopilotType.ARDUPILOT, mode=ClockMode.SPEEDUP, speedup=5.0) as (srv, comp, _):
         hb = comp.expect("HEARTBEAT", from_ap)
