@@ -125,6 +125,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "port 14540), udpin:HOST:PORT binds and answers the peers it hears")
     g.add_argument("--ship-url", default=None,
                    help="a separate link for the ship system (default: the ship shares --url)")
+    g.add_argument("--gcs-url", default=None,
+                   help="the autopilot's ground-station link, as PX4 SITL's to 14550, e.g. "
+                        "udpout:127.0.0.1:14550: HEARTBEAT, low-rate streams, and the companion's "
+                        "STATUSTEXT / NAMED_VALUE_* forwarded as the persona's firmware routes "
+                        "them (docs/world.md) (default: off)")
     g.add_argument("--sysid", type=_int, default=1, help="the vehicle's (autopilot's) system id")
     g.add_argument("--ship-sysid", type=_int, default=2, help="the ship's system id (component 1)")
     g.add_argument("--ship-rate-hz", type=_float, default=50.0,
@@ -274,7 +279,8 @@ def build(args: argparse.Namespace, links: dict[str, Any] | None = None) -> tupl
         raise ConfigError(f"--physics-rate-hz {args.physics_rate_hz!r}: expected a rate whose step is "
                           "a whole number of microseconds (e.g. 500, 1000, 2000)")
     scfg = ServerConfig(autopilot=AutopilotType.parse(args.autopilot_type), url=args.url,
-                        ship_url=args.ship_url, sysid=args.sysid, ship_sysid=args.ship_sysid,
+                        ship_url=args.ship_url, gcs_url=getattr(args, "gcs_url", None),
+                        sysid=args.sysid, ship_sysid=args.ship_sysid,
                         ship_odometry_rate_hz=args.ship_rate_hz,
                         autopilot_rate_hz=args.autopilot_rate_hz,
                         start_airborne=args.start == "airborne",

@@ -51,6 +51,9 @@ class Dispatcher:
         self.telemetry = telemetry
         self.counters = server.counters
         self._last_param_list_s = -math.inf
+        self.forward: Callable[[Any], None] | None = None
+        """Called with every accepted message from a peer before it is handled (the
+        ground-station link's router, :meth:`sitl_bridge.gcs.GcsLink.from_companion`)."""
 
     # -- routing ---------------------------------------------------------------------------------
     def dispatch(self, msg: Any, link: Link) -> None:
@@ -62,6 +65,8 @@ class Dispatcher:
             c.add("rx_own_echo")
             return
         c.add("rx_messages")
+        if self.forward is not None:
+            self.forward(msg)
         handler = getattr(self, f"_on_{msg.get_type().lower()}", None)
         if handler is None:
             c.add("rx_unhandled")

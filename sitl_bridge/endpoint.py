@@ -25,11 +25,14 @@ from sitl_bridge.systems import MavSystem
 
 @dataclass(frozen=True)
 class ServerConfig:
-    """Endpoint settings (ids, URLs, rates, the geodetic home for HOME_POSITION)."""
+    """Endpoint settings (ids, URLs, rates, the geodetic home for HOME_POSITION).
+
+    ``gcs_url``: the autopilot's ground-station link (:mod:`sitl_bridge.gcs`; None: off)."""
 
     autopilot: AutopilotType = AutopilotType.PX4
     url: str = "udpout:127.0.0.1:14540"
     ship_url: str | None = None
+    gcs_url: str | None = None
     sysid: int = 1
     compid: int = 1
     ship_sysid: int = 2
@@ -67,6 +70,8 @@ class ServerConfig:
         UdpUrl.parse(self.url)
         if self.ship_url is not None:
             UdpUrl.parse(self.ship_url)
+        if self.gcs_url is not None:
+            UdpUrl.parse(self.gcs_url)
 
 
 class SetpointClock(Protocol):

@@ -64,6 +64,7 @@ from companion.signing import SigningMonitor, setup_signing
 from sitl_bridge.clock import ClockConfig, SimClock
 from sitl_bridge.dispatch import Dispatcher
 from sitl_bridge.endpoint import ServerConfig
+from sitl_bridge.gcs import GcsLink
 from sitl_bridge.health import WARN_COUNTERS_PREFIX, Counters, HealthReporter
 from sitl_bridge.inputs import MAX_DATAGRAM_BYTES, InputPump
 from sitl_bridge.linkloop import LinkWaiter
@@ -114,6 +115,7 @@ class SitlServer:
         self.links: dict[str, Link] = {}
         self.ap: MavSystem | None = None
         self.ship: MavSystem | None = None
+        self.gcs = GcsLink(self, None, None)  # off until open() (ServerConfig.gcs_url)
         self.counters = Counters()
         self.telemetry = Telemetry(self)
         self.dispatcher = Dispatcher(self, self.telemetry)
@@ -171,20 +173,25 @@ class SitlServer:
         cfg = self.config
         if self._links_given is not None:
             self.links = dict(self._links_given)
+            self.links.pop("gcs", None)
             self.links.setdefault("ship", self.links["autopilot"])
         else:
             ap_link = UdpLink(cfg.url, name="autopilot")
             self.links = {"autopilot": ap_link,
                           "ship": UdpLink(cfg.ship_url, name="ship") if cfg.ship_url else ap_link}
+        self.gcs = GcsLink.create(self, (self._links_given or {}).get("gcs"), self.links["autopilot"],
+                                  self.dispatcher)
         try:
             for link in self._unique_links():
                 attach = getattr(link, "attach", None)
                 if attach is not None:
                     attach(self._host)
                 link.open()
+            self.gcs.open()
         except Exception:
             for link in self._unique_links():
                 link.close()
+            self.gcs.close()
             raise
         is_px4 = self.persona.autopilot_type is AutopilotType.PX4
         defaults = PX4_DEFAULT_RATES_HZ if is_px4 else ARDUPILOT_DEFAULT_RATES_HZ
@@ -254,6 +261,7 @@ class SitlServer:
             self.recorder = None
         for link in self._unique_links():
             link.close()
+        self.gcs.close()
         self._inputs.clear()
         self._waiter.close()
         if self._opened:
@@ -281,6 +289,7 @@ class SitlServer:
         for mon in self._monitors:
             for k, v in mon.counts.items():
                 out[f"rx_sig_{k}"] = out.get(f"rx_sig_{k}", 0) + v
+        out.update(self.gcs.stats)
         return out
 
     # -- the loop ------------------------------------------------------------------------------
@@ -325,6 +334,7 @@ class SitlServer:
         self._service_links()
         self._health_tick(now_us)
         frame = self.telemetry.send_due(now_us)
+        self.gcs.service(now_us)  # the ground-station link: on these instants, it adds none
         if frame is not None and not self._frames_deferred:
             self.clock.begin_frame(frame)
         # (a link that defers frames begins them itself, through LinkHost.frame_delivered)
@@ -406,7 +416,6 @@ class SitlServer:
         """A stream of the autopilot or the ship is due at ``now_us`` (not yet sent there)."""
         return any(bool(sysm.due(now_us)) for sysm in (self.ap, self.ship) if sysm is not None)
 
-
     def _control(self, now_us: int, record: bool = True) -> None:
         view = self.vehicle_view()
         demand = self.persona.update(now_us * 1e-6, view)
@@ -418,6 +427,7 @@ class SitlServer:
                 self.home_ned_m = np.array(view.pos_ned_m, dtype=float)
         for severity, text in self.persona.pop_status_texts():
             self.telemetry.send_statustext(severity, text)
+            self.gcs.send_statustext(severity, text)
         if self.recorder is not None and record:
             self.recorder.sample(now_us * 1e-6, self)
         self._dirty = False

@@ -78,6 +78,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--estimator-error", choices=("off", "px4", "ardupilot"), default="off",
                    help="the simulated autopilot's estimator error (sitl-bridge --estimator-error)")
     p.add_argument("--gains", default=None, help="gain file (default: gains/paper_ss6.yaml)")
+    p.add_argument("--gcs-url", default=None,
+                   help="passed to sitl-bridge --gcs-url: a ground-station link, e.g. udpout:127.0.0.1:14550")
     p.add_argument("--controller", choices=("ie", "pid"), default="ie",
                    help="the companion's altitude law: ie (invariant ellipsoid) or pid (the baseline)")
     p.add_argument("--realtime", action="store_true", help="run on the wall clock instead of lockstep")
@@ -205,6 +207,8 @@ def run(args: argparse.Namespace) -> int:
         sim += ["--wind-kt", f"{args.wind_kt:g}"]
     if args.estimator_error != "off":
         sim += ["--estimator-error", args.estimator_error]
+    if args.gcs_url:
+        sim += ["--gcs-url", args.gcs_url]
     comp = [sys.executable, "-m", "companion", "--autopilot", f"udpin:127.0.0.1:{port}", "--gains", str(gains_path),
             "--autopilot-type", args.autopilot_type, "--controller", args.controller,
             "--log", str(out / lm.RUN_COMPANION_DIR),
