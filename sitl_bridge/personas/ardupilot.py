@@ -60,11 +60,21 @@ class ArduPilotPersona(Persona):
     * Thrust: GUID_OPTIONS & 8 -> throttle (angle boost if ATC_ANGLE_BOOST), else climb rate.
     * GUID_TIMEOUT (3 s) without a setpoint in GUIDED(_NOGPS): level attitude at the current
       heading, zero climb rate, until setpoints resume (no mode change).
-    * Land detector (land_detector.cpp, simplified): landed after 1 s of throttle at the lower
-      limit (below 0.4 MOT_THST_HOVER), ``|vz| < 1 m/s`` and ``|a| < 1 m/s^2`` (the earth-frame
-      acceleration low-passed at 1 Hz, LAND_DETECTOR_ACCEL_LPF_CUTOFF; here the derivative of
-      the estimator's velocity between updates, so filtered); airborne when the throttle exceeds
-      MOT_THST_HOVER / 2. LAND disarms at touchdown; any other mode after DISARM_DELAY landed.
+    * Land detector (``ArduCopter/land_detector.cpp``, simplified): landed after 1 s of
+      ``motor_at_lower_limit`` (throttle at the lower limit, below 0.4 MOT_THST_HOVER, AND the
+      attitude controller's throttle mix at its minimum, ``is_throttle_mix_min()``),
+      ``|vz| < 1 m/s`` and ``|a| < 1 m/s^2`` (the earth-frame acceleration low-passed at 1 Hz,
+      LAND_DETECTOR_ACCEL_LPF_CUTOFF; here the derivative of the estimator's velocity between
+      updates, so filtered); airborne when the throttle exceeds MOT_THST_HOVER / 2.
+      The throttle mix (``Copter::update_throttle_mix``) goes to its minimum only while the
+      position controller demands a descent: in GUIDED / GUIDED_NOGPS angle control
+      (``ModeGuided::angle_control_run``) with thrust as throttle (GUID_OPTIONS & 8) the
+      position controller is not run, nothing demands a descent, the mix stays at its maximum
+      and the detector **never reports landed** (only a forced disarm, 21196, ends such a
+      landing); with thrust as a climb rate the mix is at its minimum only while the demanded
+      climb rate is negative (not after GUID_TIMEOUT's zero climb rate). LOITER and LAND:
+      mix minimum on the ground (their descent). LAND disarms at touchdown; any other mode after
+      DISARM_DELAY landed.
     """
 
     autopilot_type = AutopilotType.ARDUPILOT
@@ -212,7 +222,7 @@ class ArduPilotPersona(Persona):
             return
         hover = self.params["MOT_THST_HOVER"]
         if not self.landed:
-            low = view.thrust_norm <= 0.4 * hover
+            low = view.thrust_norm <= 0.4 * hover and self.throttle_mix_min()
             still = abs(float(view.vel_ned_m_s[2])) < 1.0
             quiet = float(np.linalg.norm(self._accel_f)) < 1.0
             if low and still and quiet:
@@ -225,6 +235,18 @@ class ArduPilotPersona(Persona):
                 self._land_candidate_since_s = None
         elif view.thrust_norm > 0.5 * hover:
             self._set_landed(False, now_s)
+
+    def throttle_mix_min(self) -> bool:
+        """``attitude_control->is_throttle_mix_min()`` as ``Copter::update_throttle_mix`` leaves
+        it (class docstring): in guided angle control only while a descent is demanded."""
+        if self.behaviour is not Behaviour.EXTERNAL:
+            return True
+        sp = self.last_setpoint
+        if sp is None or self.guided_timed_out:
+            return False  # level, zero climb rate: no descent demanded
+        if int(self.params["GUID_OPTIONS"]) & 8:
+            return False  # thrust as throttle: the position controller is not run
+        return self.climb_rate_of(sp.thrust) < 0.0
 
     def _auto_disarm(self, now_s: float) -> None:
         if not self.armed or not self.landed:

@@ -45,10 +45,13 @@ from sitl_bridge.personas.px4_rtl import Px4Return, RtlPhase
 class Px4Mode(enum.Enum):
     """PX4 modes modelled, as (main mode, sub mode) of px4_custom_mode.h."""
 
+    ALTCTL = (2, 0)
+    POSCTL = (3, 0)
     AUTO_LOITER = (4, 3)
     AUTO_RTL = (4, 5)
     AUTO_LAND = (4, 6)
     OFFBOARD = (6, 0)
+    STABILIZED = (7, 0)
 
     @property
     def custom_mode(self) -> int:
@@ -63,20 +66,37 @@ class Px4Mode(enum.Enum):
 
 
 class Px4Persona(Px4Return):
-    """PX4 multicopter (v1.14-like): autopilot id 12, packed custom modes, OFFBOARD.
+    """PX4 multicopter (current main / v1.16-like): autopilot id 12, packed custom modes, OFFBOARD.
 
-    * OFFBOARD is accepted only if setpoints that keep offboard alive have been streaming for
-      at least ``OFFBOARD_ENTRY_STREAM_S`` (1 s) with no gap above ``OFFBOARD_MAX_GAP_S`` (0.5 s,
-      i.e. >= 2 Hz) and the last one is at most 0.5 s old; otherwise TEMPORARILY_REJECTED
+    Each rule names the PX4 source it follows (``docs/world.md``, "What the personas follow").
+
+    * OFFBOARD is accepted while the newest setpoint that keeps offboard alive is younger than
+      COM_OF_LOSS_T (``offboardCheck.cpp``: ``now < offboard_control_mode.timestamp +
+      COM_OF_LOSS_T``); no minimum stream duration or rate, so one setpoint followed by the
+      mode request (MAVSDK's ``offboard.start()``) is accepted. Otherwise TEMPORARILY_REJECTED
       (what PX4's commander answers to a refused mode change). An unknown mode: DENIED.
-    * SET_ATTITUDE_TARGET: target system/component must match or be 0; every valid message
-      refreshes the offboard keep-alive except one with THROTTLE_IGNORE (PX4 PR 27627); it is
-      obeyed only in OFFBOARD and armed. Attitude mode: ``body_yaw_rate`` is a yaw feed-forward
-      (roll/pitch rates unused); with ATTITUDE_IGNORE the rates are tracked (rate mode).
-    * Offboard loss (OFFBOARD, armed, no keep-alive for COM_OF_LOSS_T): failsafe. It holds
+    * SET_ATTITUDE_TARGET (``mavlink_receiver.cpp``, ``handle_message_set_attitude_target``):
+      target system/component must match or be 0. Attitude used (no ATTITUDE_IGNORE): the
+      attitude setpoint alone, ``body_yaw_rate`` as its yaw feed-forward (``yaw_sp_move_rate``,
+      none with YAW_RATE_IGNORE), the roll and pitch rates unused whatever their bits (the
+      receiver's ``if (attitude) ... else if (body_rates)``: no rate setpoint is published
+      with an attitude). ATTITUDE_IGNORE with roll and pitch rates: a rate setpoint (yaw rate
+      0 if ignored); ATTITUDE_IGNORE with roll or pitch ignored: nothing is published, no
+      keep-alive (BAD_TYPE_MASK). THROTTLE_IGNORE: neither published nor a keep-alive (PX4
+      PR 27627). Obeyed only in OFFBOARD and armed.
+    * ``legacy_rate_competition`` (PX4 <= v1.11's receiver, off by default): type_mask & 7 == 0
+      with an attitude publishes the attitude setpoint (yaw feed-forward 0) AND the three raw
+      body rates as a rate setpoint of their own; the rate controller follows the setpoint
+      published last, so from the message's arrival until the attitude controller's next
+      output the rate loop tracks the raw rates. The persona's attitude controller runs at
+      ``ATTITUDE_LOOP_HZ`` (100 Hz, the server's default autopilot rate, so that its output
+      instants are update instants; PX4 runs it on every vehicle_attitude, ~200-250 Hz).
+    * Offboard loss (OFFBOARD, armed, keep-alive older than COM_OF_LOSS_T): failsafe. It holds
       (AUTO.LOITER) for COM_FAIL_ACT_T (0: no hold, the action at once) then runs
-      COM_OBL_RC_ACT: 3 Return (AUTO.RTL), 0-2 and 4 land (the RC-dependent actions: the sim
-      has no RC, PX4's fallback), 5 hold, 6-7 disarm.
+      COM_OBL_RC_ACT (``failsafe.cpp`` ``fromOffboardLossActParam``): 0 Position mode (POSCTL;
+      no RC in the sim, which PX4 does not fail-safe when there was none at arming: it holds
+      position), 1 Altitude mode, 2 Stabilized (both flown as a hold here: simplification),
+      3 Return (AUTO.RTL), 4 land, 5 hold, 6-7 disarm.
     * Return, AUTO.RTL (main 4, sub 5), entered by COM_OBL_RC_ACT 3, DO_SET_MODE / SET_MODE or
       MAV_CMD_NAV_RETURN_TO_LAUNCH: :class:`sitl_bridge.personas.px4_rtl.Px4Return` (return
       height, phases, simplifications). A landed vehicle in AUTO.RTL idles (PX4: "don't go into
@@ -90,14 +110,18 @@ class Px4Persona(Px4Return):
 
     autopilot_type = AutopilotType.PX4
     mav_autopilot = MAV_AUTOPILOT_PX4
-    OFFBOARD_ENTRY_STREAM_S = 1.0
-    OFFBOARD_MAX_GAP_S = 0.5
+    ATTITUDE_LOOP_HZ = 100.0
+    """The persona's attitude controller rate (Hz): its outputs at the multiples of
+    ``1 / ATTITUDE_LOOP_HZ``; used by ``legacy_rate_competition`` only."""
 
-    def __init__(self, vehicle: VehicleParams, sysid: int = 1, compid: int = 1) -> None:
+    def __init__(self, vehicle: VehicleParams, sysid: int = 1, compid: int = 1,
+                 legacy_rate_competition: bool = False) -> None:
         super().__init__(vehicle, sysid, compid)
         self.mode = Px4Mode.AUTO_LOITER
-        self._stream_start_s: float | None = None
+        self.legacy_rate_competition = bool(legacy_rate_competition)
         self._last_keepalive_s = -math.inf
+        self._raw_rates_until_s = -math.inf
+        """Legacy competition: the raw body rates drive the rate loop until this time."""
         self._failsafe_since_s: float | None = None
         self._failsafe_action_done = False
 
@@ -109,7 +133,7 @@ class Px4Persona(Px4Return):
             ParamSpec("MPC_THR_MIN", 0.12, r, 0.05, 1.0, "minimum collective thrust in auto modes"),
             ParamSpec("MPC_LAND_SPEED", 0.7, r, 0.6, 2.0, "landing descent speed, m/s"),
             ParamSpec("COM_OF_LOSS_T", 1.0, r, 0.0, 60.0, "offboard loss timeout, s"),
-            ParamSpec("COM_OBL_RC_ACT", 0, i, 0, 7, "offboard loss action: 3 return (AUTO.RTL), 0-2 and 4 land (no RC), 5 hold, 6-7 disarm"),
+            ParamSpec("COM_OBL_RC_ACT", 0, i, 0, 7, "offboard loss action: 0 position (POSCTL), 1 altitude, 2 stabilized, 3 return, 4 land, 5 hold, 6-7 disarm"),
             ParamSpec("COM_FAIL_ACT_T", 5.0, r, 0.0, 25.0, "hold before the failsafe action, s"),
             ParamSpec("COM_DISARM_LAND", 2.0, r, -1.0, 20.0, "disarm after landing, s (-1 off)"),
             ParamSpec("COM_DISARM_PRFLT", 10.0, r, -1.0, 20.0, "disarm if no takeoff after arming, s (-1 off)"),
@@ -135,8 +159,9 @@ class Px4Persona(Px4Return):
     def behaviour(self) -> Behaviour:
         if self.mode is Px4Mode.AUTO_RTL:
             return Behaviour.LAND if self.rtl_phase is RtlPhase.LAND else Behaviour.HOLD
-        return {Px4Mode.AUTO_LOITER: Behaviour.HOLD, Px4Mode.AUTO_LAND: Behaviour.LAND,
-                Px4Mode.OFFBOARD: Behaviour.EXTERNAL}[self.mode]
+        if self.mode is Px4Mode.AUTO_LAND:
+            return Behaviour.LAND
+        return Behaviour.EXTERNAL if self.mode is Px4Mode.OFFBOARD else Behaviour.HOLD
 
     @property
     def custom_mode(self) -> int:
@@ -167,10 +192,9 @@ class Px4Persona(Px4Return):
         self._set_mode(Px4Mode.AUTO_RTL)
 
     def offboard_signal_ok(self, now_s: float) -> bool:
-        """The entry condition of OFFBOARD: a >= 2 Hz keep-alive stream for the last 1 s."""
-        return (self._stream_start_s is not None
-                and now_s - self._last_keepalive_s <= self.OFFBOARD_MAX_GAP_S
-                and now_s - self._stream_start_s >= self.OFFBOARD_ENTRY_STREAM_S - 1e-9)
+        """PX4's offboard availability (``offboardCheck.cpp``): the newest keep-alive setpoint
+        is younger than COM_OF_LOSS_T, ``now < t_keepalive + COM_OF_LOSS_T``."""
+        return now_s < self._last_keepalive_s + self.params["COM_OF_LOSS_T"]
 
     def _request_mode(self, mode: Px4Mode | None, now_s: float, view: VehicleView) -> int:
         if mode is None:
@@ -194,12 +218,21 @@ class Px4Persona(Px4Return):
         elif mode is Px4Mode.AUTO_RTL:
             if self.mode is not Px4Mode.AUTO_RTL:
                 self._enter_rtl(view, now_s)
+        elif self.mode is not mode:  # POSCTL, ALTCTL, STABILIZED: held (no sticks in the sim)
+            self._enter_manual_fallback(mode, view, now_s)
         return MAV_RESULT_ACCEPTED
+
+    def _enter_manual_fallback(self, mode: Px4Mode, view: VehicleView, now_s: float) -> None:
+        """POSCTL / ALTCTL / STABILIZED with no stick input: hold where it is."""
+        self._enter_hold(view, now_s, announce=False)
+        self._set_mode(mode)
 
     @staticmethod
     def _mode_from(main: int, sub: int) -> Px4Mode | None:
         if main == 6:
             return Px4Mode.OFFBOARD
+        if main in (2, 3, 7):
+            return {2: Px4Mode.ALTCTL, 3: Px4Mode.POSCTL, 7: Px4Mode.STABILIZED}[main]
         if main == 4 and sub == 3:
             return Px4Mode.AUTO_LOITER
         if main == 4 and sub == 5:
@@ -247,17 +280,27 @@ class Px4Persona(Px4Return):
             return SetpointVerdict.BAD_TYPE_MASK  # rate mode needs roll and pitch rates
         if m & ATT_IGNORE_THROTTLE:
             return SetpointVerdict.THROTTLE_IGNORED  # PX4 PR 27627: no keep-alive, not used
-        self._keepalive(now_s)
+        self._last_keepalive_s = now_s  # offboard_control_mode.timestamp
         self.last_setpoint = sp
         self.last_setpoint_s = now_s
         if self.mode is Px4Mode.OFFBOARD and self.armed:
+            if self.publishes_raw_rates(sp):
+                self._raw_rates_until_s = self.next_attitude_output_s(now_s)
             return SetpointVerdict.APPLIED
         return SetpointVerdict.STORED
 
-    def _keepalive(self, now_s: float) -> None:
-        if self._stream_start_s is None or now_s - self._last_keepalive_s > self.OFFBOARD_MAX_GAP_S:
-            self._stream_start_s = now_s
-        self._last_keepalive_s = now_s
+    def publishes_raw_rates(self, sp: AttitudeSetpoint) -> bool:
+        """Whether PX4 publishes this message's body rates as a rate setpoint of their own
+        beside its attitude (``legacy_rate_competition``: type_mask & 7 == 0 with an attitude)."""
+        m = sp.type_mask
+        return (self.legacy_rate_competition and not m & ATT_IGNORE_ATTITUDE
+                and not m & (ATT_IGNORE_ROLL_RATE | ATT_IGNORE_PITCH_RATE | ATT_IGNORE_YAW_RATE))
+
+    def next_attitude_output_s(self, now_s: float) -> float:
+        """The attitude controller's first output strictly after ``now_s`` (a message arriving
+        at an output instant arrives after that output)."""
+        hz = self.ATTITUDE_LOOP_HZ
+        return (math.floor(now_s * hz + 1e-6) + 1) / hz
 
     # -- periodic ------------------------------------------------------------------------------
     def _clear_failsafe(self) -> None:
@@ -268,7 +311,7 @@ class Px4Persona(Px4Return):
     def _check_failsafes(self, now_s: float, view: VehicleView) -> None:
         loss_t = self.params["COM_OF_LOSS_T"]
         if (self.mode is Px4Mode.OFFBOARD and self.armed
-                and now_s - self._last_keepalive_s > loss_t):
+                and not now_s < self._last_keepalive_s + loss_t):
             self.in_failsafe = True
             self._failsafe_since_s = now_s
             self._failsafe_action_done = False
@@ -291,9 +334,14 @@ class Px4Persona(Px4Return):
                     self._say(MAV_SEVERITY_WARNING, "Failsafe: returning")
                     self._count("failsafe_return")
                     self._enter_rtl(view, now_s)
-                else:
+                elif action == 4:
                     self._say(MAV_SEVERITY_WARNING, "Failsafe: landing")
                     self._enter_land(view, now_s)
+                else:  # 0 Position, 1 Altitude, 2 Stabilized (unknown values: PX4's default, 0)
+                    mode = {1: Px4Mode.ALTCTL, 2: Px4Mode.STABILIZED}.get(action, Px4Mode.POSCTL)
+                    self._say(MAV_SEVERITY_WARNING, f"Failsafe: {mode.label}")
+                    self._count("failsafe_manual_mode")
+                    self._enter_manual_fallback(mode, view, now_s)
 
     # -- Return (AUTO.RTL) ---------------------------------------------------------------------
     def _low_thrust_norm(self) -> float:
@@ -352,10 +400,24 @@ class Px4Persona(Px4Return):
             return self._land_demand(view, self.params["MPC_LAND_SPEED"])
         if self.mode is Px4Mode.AUTO_RTL:
             return self._rtl_demand(now_s, view)
-        sp = self.last_setpoint
-        if sp is None:  # cannot happen: OFFBOARD needs a stream
+        if self.mode is not Px4Mode.OFFBOARD:  # POSCTL, ALTCTL, STABILIZED without sticks
             return self._hold_demand(view)
+        sp = self.last_setpoint
+        if sp is None:  # cannot happen: OFFBOARD needs a keep-alive
+            return self._hold_demand(view)
+        if now_s < self._raw_rates_until_s:
+            return self._raw_rate_demand(sp, view)
         return self.demand_from_setpoint(sp, view)
+
+    def _raw_rate_demand(self, sp: AttitudeSetpoint, view: VehicleView) -> Demand:
+        """Legacy competition: the rate loop tracks the message's raw body rates (the attitude
+        term held at zero by setting the setpoint to the current attitude)."""
+        thrust_n = min(max(sp.thrust, 0.0), 1.0) * self.vehicle.max_thrust_n
+        q = tuple(float(v) for v in quat_normalize(view.q_ned_to_frd))
+        return Demand(DemandKind.ATTITUDE_THRUST, q_sp_ned_to_frd=q,  # type: ignore[arg-type]
+                      body_rate_ff_frd_rad_s=(sp.body_roll_rate, sp.body_pitch_rate,
+                                              sp.body_yaw_rate),
+                      thrust_n=thrust_n, angle_boost=False)
 
     def demand_from_setpoint(self, sp: AttitudeSetpoint, view: VehicleView) -> Demand:
         """PX4's attitude path: normalized thrust straight through, ``thrust_n = thrust T_max``."""
@@ -368,8 +430,10 @@ class Px4Persona(Px4Return):
             rates = (sp.body_roll_rate, sp.body_pitch_rate,
                      0.0 if m & ATT_IGNORE_YAW_RATE else sp.body_yaw_rate)
         else:
+            # the attitude alone; yaw_sp_move_rate feed-forward (legacy receivers set it to 0)
             q = tuple(float(v) for v in quat_normalize(np.array(sp.q)))
-            rates = (0.0, 0.0, 0.0 if m & ATT_IGNORE_YAW_RATE else sp.body_yaw_rate)
+            yaw_ff = m & ATT_IGNORE_YAW_RATE or self.legacy_rate_competition
+            rates = (0.0, 0.0, 0.0 if yaw_ff else sp.body_yaw_rate)
         return Demand(DemandKind.ATTITUDE_THRUST, q_sp_ned_to_frd=q,  # type: ignore[arg-type]
                       body_rate_ff_frd_rad_s=rates, thrust_n=thrust_n, angle_boost=False)
 

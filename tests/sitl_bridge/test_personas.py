@@ -143,20 +143,25 @@ def test_px4_offboard_refused_without_a_prior_stream():
     assert any("Offboard" in t for t in texts)
 
 
-def test_px4_offboard_refused_with_a_short_or_slow_stream_and_accepted_with_one_second_at_2hz():
+def test_px4_offboard_accepted_after_one_setpoint_younger_than_com_of_loss_t():
+    # offboardCheck.cpp: now < offboard_control_mode.timestamp + COM_OF_LOSS_T, no stream length
     p = px4()
-    stream(p, 0.0, 0.5, rate_hz=10)  # 0.5 s only
-    assert p.command_set_mode(1, 6, 0, 0.5, view()) == MAV_RESULT_TEMPORARILY_REJECTED
+    assert p.on_setpoint(sp(0, mask=0), 0.0) is SetpointVerdict.STORED  # MAVSDK: one setpoint,
+    assert p.command_set_mode(1, 6, 0, 0.02, view()) == MAV_RESULT_ACCEPTED  # then start()
+    assert p.custom_mode == 6 << 16
     q = px4()
-    stream(q, 0.0, 3.0, rate_hz=1)  # 1 Hz: gaps of 1 s
-    assert q.command_set_mode(1, 6, 0, 3.0, view()) == MAV_RESULT_TEMPORARILY_REJECTED
+    q.on_setpoint(sp(0), 0.0)
+    assert q.command_set_mode(1, 6, 0, 0.999, view()) == MAV_RESULT_ACCEPTED  # 0.999 s old
     r = px4()
-    stream(r, 0.0, 1.0, rate_hz=2)  # exactly 2 Hz for 1 s
-    assert r.command_set_mode(1, 6, 0, 1.0, view()) == MAV_RESULT_ACCEPTED
-    assert r.custom_mode == 6 << 16
+    r.on_setpoint(sp(0), 0.0)
+    assert r.command_set_mode(1, 6, 0, 1.0, view()) == MAV_RESULT_TEMPORARILY_REJECTED  # not <
     s = px4()
-    stream(s, 0.0, 2.0, rate_hz=10)
-    assert s.command_set_mode(1, 6, 0, 2.8, view()) == MAV_RESULT_TEMPORARILY_REJECTED  # stale
+    assert s.params.set("COM_OF_LOSS_T", 3.0)
+    s.on_setpoint(sp(0), 0.0)
+    assert s.command_set_mode(1, 6, 0, 2.5, view()) == MAV_RESULT_ACCEPTED  # the parameter
+    t = px4()
+    stream(t, 0.0, 3.0, rate_hz=1)  # 1 Hz is enough when each is younger than 1 s at the request
+    assert t.command_set_mode(1, 6, 0, 3.5, view()) == MAV_RESULT_ACCEPTED
 
 
 def test_px4_throttle_ignore_does_not_keep_offboard_alive():
@@ -198,8 +203,9 @@ def test_px4_setpoints_are_applied_only_in_offboard_with_thrust_passed_through()
     assert 0.5 * VEH.max_thrust_n == pytest.approx(VEH.weight_n)
 
 
-def test_px4_offboard_loss_holds_then_lands():
+def test_px4_offboard_loss_holds_then_position_mode_by_default():
     p = px4()
+    assert p.params["COM_OBL_RC_ACT"] == 0  # commander_params.yaml: 0 Position mode
     stream(p, 0.0, 1.5)
     assert p.command_set_mode(1, 6, 0, 1.5, view()) == MAV_RESULT_ACCEPTED
     assert p.update(2.4, view()).kind is DemandKind.ATTITUDE_THRUST  # 0.9 s: still alive
@@ -208,11 +214,21 @@ def test_px4_offboard_loss_holds_then_lands():
     assert d.kind is DemandKind.HOLD and d.hold_pos_ned_m[2] == -7.0  # holds its altitude
     assert p.system_status == MAV_STATE_CRITICAL
     assert p.update(2.6 + 4.9, view(z=-7.0)).kind is DemandKind.HOLD
-    d = p.update(2.6 + 5.0, view(z=-7.0))  # COM_FAIL_ACT_T = 5 s
-    assert p.mode is Px4Mode.AUTO_LAND and d.kind is DemandKind.LAND
+    d = p.update(2.6 + 5.0, view(z=-6.5))  # COM_FAIL_ACT_T = 5 s
+    # failsafe.cpp: Position mode; no RC since arming is no RC-loss failsafe: it holds there
+    assert p.mode is Px4Mode.POSCTL and d.kind is DemandKind.HOLD
+    assert d.hold_pos_ned_m[2] == -6.5
+    assert p.landed_state == MAV_LANDED_STATE_IN_AIR
+    assert p.custom_mode == 3 << 16
+    assert p.update(30.0, view(z=-6.5)).kind is DemandKind.HOLD and p.mode is Px4Mode.POSCTL
+    # action 4 lands
+    q = px4_in_offboard(COM_OBL_RC_ACT=4)
+    q.update(2.6, view(z=-7.0))
+    d = q.update(2.6 + 5.0, view(z=-7.0))
+    assert q.mode is Px4Mode.AUTO_LAND and d.kind is DemandKind.LAND
     assert d.descent_speed_m_s == pytest.approx(0.7)
-    assert p.landed_state == MAV_LANDED_STATE_LANDING
-    assert p.custom_mode == (4 << 16) | (6 << 24)
+    assert q.landed_state == MAV_LANDED_STATE_LANDING
+    assert q.custom_mode == (4 << 16) | (6 << 24)
     # OFFBOARD can be re-entered once setpoints stream again
     stream(p, 8.0, 9.2)
     assert p.command_set_mode(1, 6, 0, 9.2, view()) == MAV_RESULT_ACCEPTED and not p.in_failsafe
@@ -454,9 +470,9 @@ def test_px4_rtl_parameters_with_px4_defaults_ranges_and_types():
 
 def test_px4_offboard_loss_with_return_action_enters_rtl_at_the_loss_timeout():
     p = px4_in_offboard(**RTL_ACT)
-    assert p.update(2.5, view(z=-3.0)).kind is DemandKind.ATTITUDE_THRUST  # 1.0 s: not yet lost
+    assert p.update(2.49, view(z=-3.0)).kind is DemandKind.ATTITUDE_THRUST  # 0.99 s: not yet lost
     assert p.mode is Px4Mode.OFFBOARD
-    d = p.update(2.51, view(z=-3.0))  # > COM_OF_LOSS_T = 1 s, COM_FAIL_ACT_T = 0: at once
+    d = p.update(2.51, view(z=-3.0))  # >= COM_OF_LOSS_T = 1 s, COM_FAIL_ACT_T = 0: at once
     assert p.mode is Px4Mode.AUTO_RTL and p.custom_mode == PX4_RTL and p.in_failsafe
     assert p.system_status == MAV_STATE_CRITICAL and p.landed_state == MAV_LANDED_STATE_IN_AIR
     assert d.kind is DemandKind.HOLD and d.hold_pos_ned_m == (1.0, 1.0, -3.0)  # starts where it is
@@ -587,11 +603,14 @@ def test_px4_rtl_after_the_hold_delay_and_other_actions_unchanged():
     assert p.update(7.5, view(z=-7.0)).kind is DemandKind.HOLD and p.mode is Px4Mode.AUTO_LOITER
     d = p.update(7.6, view(z=-7.0))
     assert p.mode is Px4Mode.AUTO_RTL and d.hold_pos_ned_m[2] == -7.0
-    # 0-2 and 4 still land (no RC in the sim), at once with COM_FAIL_ACT_T = 0
-    for action in (0, 1, 2, 4):
+    # 0-2 the manual modes (held: no sticks in the sim), 4 lands, at once with COM_FAIL_ACT_T = 0
+    for action, mode in ((0, Px4Mode.POSCTL), (1, Px4Mode.ALTCTL), (2, Px4Mode.STABILIZED)):
         q = px4_in_offboard(COM_OBL_RC_ACT=action, COM_FAIL_ACT_T=0.0)
         d = q.update(2.51, view(z=-7.0))
-        assert q.mode is Px4Mode.AUTO_LAND and d.kind is DemandKind.LAND, action
+        assert q.mode is mode and d.kind is DemandKind.HOLD, action
+    q = px4_in_offboard(COM_OBL_RC_ACT=4, COM_FAIL_ACT_T=0.0)
+    d = q.update(2.51, view(z=-7.0))
+    assert q.mode is Px4Mode.AUTO_LAND and d.kind is DemandKind.LAND
     q = px4_in_offboard(COM_OBL_RC_ACT=5, COM_FAIL_ACT_T=0.0)
     assert q.update(2.51, view(z=-7.0)).kind is DemandKind.HOLD and q.mode is Px4Mode.AUTO_LOITER
     q = px4_in_offboard(COM_OBL_RC_ACT=6, COM_FAIL_ACT_T=0.0)
@@ -605,6 +624,7 @@ def test_px4_rtl_on_the_ground_idles():
     assert g.update(0.2, view(z=0.0, thrust=0.0)).kind is DemandKind.IDLE
 
 
+@pytest.mark.slow
 def test_px4_rtl_closed_loop_climbs_at_about_mpc_z_v_auto_up():
     """The world's vehicle under the autopilot's hold loop chasing the moving RTL target."""
     from sitl_bridge.plant import WorldPlant

@@ -262,6 +262,10 @@ def test_px4_offboard_refused_without_stream_accepted_with_one_then_loss_failsaf
         comp.conn.mav.param_set_send(1, 1, b"COM_FAIL_ACT_T", 1.0, M.MAV_PARAM_TYPE_REAL32)
         pv = comp.expect("PARAM_VALUE", lambda m: m.param_id == "COM_FAIL_ACT_T")
         assert pv.param_value == pytest.approx(1.0)
+        # land on offboard loss (PX4's default, 0, is Position mode: a hold without RC)
+        wire = struct.unpack("<f", struct.pack("<i", 4))[0]
+        comp.conn.mav.param_set_send(1, 1, b"COM_OBL_RC_ACT", wire, M.MAV_PARAM_TYPE_INT32)
+        comp.expect("PARAM_VALUE", lambda m: m.param_id == "COM_OBL_RC_ACT")
         comp.streaming = True
         first = comp.expect("LOCAL_POSITION_NED")
         comp.pump(lambda m: m.get_type() == "LOCAL_POSITION_NED"
