@@ -15,12 +15,18 @@ hold mode              AUTO.LOITER (4 << 16 | 3 << 24)    LOITER (5)
 thrust field           normalized thrust, passed through  throttle with GUID_OPTIONS = 8,
                                                           angle boost divides by the tilt
 hover parameter        MPC_THR_HOVER                      MOT_THST_HOVER
-setpoint before mode   stream >= 2 Hz for ~1 s first      not required
-type_mask              any; 7 = rates ignored             7 or 0 only
+setpoint before mode   any setpoint younger than          not required
+                       COM_OF_LOSS_T (offboardCheck.cpp)
+type_mask              3: attitude + yaw-rate feed-       7 or 0 only
+                       forward (roll/pitch rates ignored)
+landed state           reported by its land detector      never in GUIDED_NOGPS with thrust
+                                                          as throttle (land_detector.cpp):
+                                                          only a forced disarm ends it
 yaw                    absolute heading in q              absolute heading in q
 setpoint timeout       COM_OF_LOSS_T (1 s), then the      GUID_TIMEOUT (3 s), then level at
-                       failsafe: hold, then COM_OBL_RC_   zero climb rate (stays in GUIDED)
-                       ACT (land by default)
+                       failsafe: COM_OBL_RC_ACT (default  zero climb rate (stays in GUIDED)
+                       0 = Position hold; the companion
+                       sets 3 = Return, docs/safety.md)
 =====================  =================================  ==================================
 """
 
@@ -52,6 +58,13 @@ ARDUPILOT_GUID_OPTIONS_THRUST = 8
 
 TYPE_MASK_IGNORE_BODY_RATES = 7
 TYPE_MASK_USE_BODY_RATES = 0
+TYPE_MASK_IGNORE_ROLL_PITCH_RATES = 3
+"""Bits 1 and 2: the attitude with its yaw-rate feed-forward only. Current PX4
+(src/modules/mavlink/mavlink_receiver.cpp, handle_message_set_attitude_target) takes the attitude
+alone whenever it is given (the yaw rate as ``yaw_sp_move_rate``), so 3 flies exactly like 0
+there; PX4 up to v1.11 also published the roll and pitch rates as a rate setpoint of their own,
+which competed with its attitude controller's, unless one of them was ignored. 3 is right on
+both (docs/mavlink.md)."""
 
 
 class AutopilotKind(Enum):
@@ -94,6 +107,12 @@ class AutopilotProfile:
     stream_before_engage: bool
     type_mask: int
     """SET_ATTITUDE_TARGET type_mask with the body-rate feed-forward."""
+    reports_landed: bool = True
+    """The stack's land detector reports ``landed_state`` 1 (EXTENDED_SYS_STATE) in the
+    companion's mode. False for ArduPilot in GUIDED_NOGPS with thrust as throttle
+    (ArduCopter/land_detector.cpp waits for the attitude controller's throttle mix at its minimum,
+    which nothing sets in that mode): the disarm task then forces the disarm once the idle on the
+    deck is over, instead of waiting ``disarm_timeout_s`` for a landed state that never comes."""
     setpoint_timeout_param: str = ""
     """The float parameter (s) for which the autopilot flies the last setpoint after the stream
     stops, before its own failsafe: set by the daemon to the profile's
@@ -133,7 +152,7 @@ PX4_PROFILE = AutopilotProfile(
     hover_param="MPC_THR_HOVER",
     required_param_bits=(),
     stream_before_engage=True,
-    type_mask=TYPE_MASK_USE_BODY_RATES,
+    type_mask=TYPE_MASK_IGNORE_ROLL_PITCH_RATES,
     setpoint_timeout_param="COM_OF_LOSS_T",
     # offboard loss -> Return at once (no 5 s hold low over the deck), climb to RTL_RETURN_ALT
     # even next to home (cone off), then loiter at RTL_DESCEND_ALT for ever (no auto-landing)
@@ -150,6 +169,7 @@ ARDUPILOT_PROFILE = AutopilotProfile(
     required_param_bits=(("GUID_OPTIONS", ARDUPILOT_GUID_OPTIONS_THRUST),),
     stream_before_engage=False,
     type_mask=TYPE_MASK_USE_BODY_RATES,
+    reports_landed=False,
     setpoint_timeout_param="GUID_TIMEOUT",
 )
 

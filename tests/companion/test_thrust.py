@@ -64,7 +64,7 @@ def test_autopilot_profiles():
     assert px4.is_offboard(6 << 16) and not px4.is_offboard((4 << 16) | (3 << 24))
     assert apm.offboard_mode_param2 == 20 and apm.is_offboard(20) and not apm.is_offboard(5)
     assert apm.required_param_bits == (("GUID_OPTIONS", 8),)
-    assert apm.type_mask in (0, 7) and px4.type_mask in (0, 7)
+    assert apm.type_mask in (0, 7) and px4.type_mask == 3  # PX4: attitude + yaw-rate feed-forward
     assert AutopilotKind.parse("auto") is None and AutopilotKind.parse("PX4") is AutopilotKind.PX4
     with pytest.raises(ConfigError):
         AutopilotKind.parse("inav")
