@@ -17,7 +17,9 @@ import numpy as np
 
 from companion.frames import euler_from_quat, ned_to_frd
 from companion.mav import mavlink2
+from sitl_bridge import fastpack as FP
 from sitl_bridge.endpoint import EndpointState
+from sitl_bridge.fastpack import fast_ok, send_fast
 from sitl_bridge.personas import AutopilotType
 from sitl_bridge.systems import STREAM_ORDER, Stream
 
@@ -28,7 +30,30 @@ UINT32 = 2**32
 def q_tuple(q: Any) -> tuple[float, float, float, float]:
     """A quaternion (w, x, y, z) as four Python floats."""
     a = np.asarray(q, dtype=float).reshape(-1)
-    return (float(a[0]), float(a[1]), float(a[2]), float(a[3]))
+    w, x, y, z = a[:4].tolist()
+    return (w, x, y, z)
+
+
+def _floats(a: Any) -> list[float]:
+    """A vector's entries as Python floats (``float(a_i)`` each; ``tolist`` for an array)."""
+    if isinstance(a, np.ndarray):
+        out: list[float] = a.tolist()
+        return out
+    return [float(v) for v in a]
+
+
+_NAN_COV = (math.nan,) + (0.0,) * 20
+"""The autopilot's ODOMETRY covariances: unknown (NaN first: the whole matrix unknown)."""
+_ZERO20 = (0.0,) * 20
+
+_SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+            | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+            | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+            | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+            | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+            | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+            | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | M.MAV_SYS_STATUS_AHRS)
+"""SYS_STATUS: the sensors present, enabled and healthy."""
 
 
 class Telemetry:
@@ -53,6 +78,8 @@ class Telemetry:
             return None
         ap_due = {st.name for st in ap.due(now_us)}
         ship_due = {st.name for st in ship.due(now_us)}
+        if not ap_due and not ship_due:  # an event of the controller or a link alone
+            return None
         return self.send_streams(ap_due, ship_due, now_us, advance=True)
 
     def send_streams(self, ap_names: set[str], ship_names: set[str], now_us: int,
@@ -95,61 +122,89 @@ class Telemetry:
         if ap is None:
             return
         ms = (now_us // 1000) % UINT32
-        p = s.persona
-        if name == "HEARTBEAT":
-            ap.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, p.mav_autopilot, p.base_mode,
-                                                p.custom_mode, p.system_status, 3))
-        elif name == "LOCAL_POSITION_NED":
+        mav = ap.mav
+        fast = fast_ok(mav)  # else pymavlink's path (signing): the same fields, the same bytes
+        if name == "LOCAL_POSITION_NED":
             v = s.vehicle_view()
-            x, y, z = (float(a) for a in v.pos_ned_m)
-            vx, vy, vz = (float(a) for a in v.vel_ned_m_s)
-            ap.send(M.MAVLink_local_position_ned_message(ms, x, y, z, vx, vy, vz))
+            x, y, z = _floats(v.pos_ned_m)
+            vx, vy, vz = _floats(v.vel_ned_m_s)
+            if fast:
+                send_fast(mav, FP.LOCAL_POSITION_NED, ms, x, y, z, vx, vy, vz)
+            else:
+                ap.send(M.MAVLink_local_position_ned_message(ms, x, y, z, vx, vy, vz))
         elif name == "ATTITUDE_QUATERNION":
             v = s.vehicle_view()
             q = q_tuple(v.q_ned_to_frd)
-            w = v.omega_frd_rad_s
-            ap.send(M.MAVLink_attitude_quaternion_message(ms, *q, float(w[0]), float(w[1]),
-                                                          float(w[2]), (0.0, 0.0, 0.0, 0.0)))
+            w0, w1, w2 = _floats(v.omega_frd_rad_s)
+            if fast:
+                send_fast(mav, FP.ATTITUDE_QUATERNION, ms, *q, w0, w1, w2, 0.0, 0.0, 0.0, 0.0)
+            else:
+                ap.send(M.MAVLink_attitude_quaternion_message(ms, *q, w0, w1, w2,
+                                                              (0.0, 0.0, 0.0, 0.0)))
         elif name == "ATTITUDE":
             v = s.vehicle_view()
             roll, pitch, yaw = (float(a) for a in euler_from_quat(v.q_ned_to_frd))
-            w = v.omega_frd_rad_s
-            ap.send(M.MAVLink_attitude_message(ms, roll, pitch, yaw, float(w[0]), float(w[1]),
-                                               float(w[2])))
+            w0, w1, w2 = _floats(v.omega_frd_rad_s)
+            if fast:
+                send_fast(mav, FP.ATTITUDE, ms, roll, pitch, yaw, w0, w1, w2)
+            else:
+                ap.send(M.MAVLink_attitude_message(ms, roll, pitch, yaw, w0, w1, w2))
         elif name == "ODOMETRY":
             v = s.vehicle_view()
-            vb = ned_to_frd(v.q_ned_to_frd, v.vel_ned_m_s)
-            cov = [math.nan] + [0.0] * 20
-            w = v.omega_frd_rad_s
-            ap.send(M.MAVLink_odometry_message(
-                now_us, M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_FRD,
-                float(v.pos_ned_m[0]), float(v.pos_ned_m[1]), float(v.pos_ned_m[2]),
-                q_tuple(v.q_ned_to_frd), float(vb[0]), float(vb[1]), float(vb[2]),
-                float(w[0]), float(w[1]), float(w[2]), cov, cov, 0,
-                M.MAV_ESTIMATOR_TYPE_AUTOPILOT, 100))
+            vb0, vb1, vb2 = _floats(ned_to_frd(v.q_ned_to_frd, v.vel_ned_m_s))
+            x, y, z = _floats(v.pos_ned_m)
+            q = q_tuple(v.q_ned_to_frd)
+            w0, w1, w2 = _floats(v.omega_frd_rad_s)
+            if fast:
+                send_fast(mav, FP.ODOMETRY, now_us, x, y, z, *q, vb0, vb1, vb2, w0, w1, w2,
+                          *_NAN_COV, *_NAN_COV, M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_FRD, 0,
+                          M.MAV_ESTIMATOR_TYPE_AUTOPILOT, 100)
+            else:
+                cov = list(_NAN_COV)
+                ap.send(M.MAVLink_odometry_message(
+                    now_us, M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_FRD, x, y, z, q, vb0, vb1,
+                    vb2, w0, w1, w2, cov, cov, 0, M.MAV_ESTIMATOR_TYPE_AUTOPILOT, 100))
+        elif name == "HEARTBEAT":
+            p = s.persona
+            if fast:
+                send_fast(mav, FP.HEARTBEAT, p.custom_mode, M.MAV_TYPE_QUADROTOR, p.mav_autopilot,
+                          p.base_mode, p.system_status, 3)
+            else:
+                ap.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, p.mav_autopilot,
+                                                    p.base_mode, p.custom_mode, p.system_status, 3))
         elif name == "SYS_STATUS":
-            sensors = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-                       | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-                       | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
-                       | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
-                       | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
-                       | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
-                       | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | M.MAV_SYS_STATUS_AHRS)
+            sensors = _SENSORS
             errors = s.counters.rejected_total()
             total = max(1, s.counters.get("rx_datagrams"))
             drop = min(10000, int(10000 * errors / total))
+            errs = min(errors, 65535)
             # no battery model: a full 4S pack, current and remaining unknown-free nominal values
-            ap.send(M.MAVLink_sys_status_message(sensors, sensors, sensors, 100, 16200, -1, 100,
-                                                 drop, min(errors, 65535), 0, 0, 0, 0))
+            if fast:
+                send_fast(mav, FP.SYS_STATUS, sensors, sensors, sensors, 100, 16200, -1, drop,
+                          errs, 0, 0, 0, 0, 100, 0, 0, 0)
+            else:
+                ap.send(M.MAVLink_sys_status_message(sensors, sensors, sensors, 100, 16200, -1,
+                                                     100, drop, errs, 0, 0, 0, 0))
         elif name == "EXTENDED_SYS_STATE":
-            ap.send(M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, p.landed_state))
+            landed = s.persona.landed_state
+            if fast:
+                send_fast(mav, FP.EXTENDED_SYS_STATE, M.MAV_VTOL_STATE_UNDEFINED, landed)
+            else:
+                ap.send(M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, landed))
         elif name == "TIMESYNC":
-            ap.send(M.MAVLink_timesync_message(0, self.sim_ns()))
+            if fast:
+                send_fast(mav, FP.TIMESYNC, 0, self.sim_ns())
+            else:
+                ap.send(M.MAVLink_timesync_message(0, self.sim_ns()))
         elif name == "ATTITUDE_TARGET":
             q_sp, rates, thrust = s.plant.attitude_target()
-            ap.send(M.MAVLink_attitude_target_message(ms, 0, q_tuple(q_sp), float(rates[0]),
-                                                      float(rates[1]), float(rates[2]),
-                                                      float(thrust)))
+            q = q_tuple(q_sp)
+            r0, r1, r2 = (float(rates[0]), float(rates[1]), float(rates[2]))
+            th = float(thrust)
+            if fast:
+                send_fast(mav, FP.ATTITUDE_TARGET, ms, *q, r0, r1, r2, th, 0)
+            else:
+                ap.send(M.MAVLink_attitude_target_message(ms, 0, q, r0, r1, r2, th))
 
     # -- the ship --------------------------------------------------------------------------------
     def send_ship_stream(self, name: str) -> None:
@@ -157,26 +212,40 @@ class Telemetry:
         if ship is None:
             return
         if name == "HEARTBEAT":
-            ship.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_SURFACE_BOAT, M.MAV_AUTOPILOT_INVALID,
-                                                  0, 0, M.MAV_STATE_ACTIVE, 3))
+            if fast_ok(ship.mav):
+                send_fast(ship.mav, FP.HEARTBEAT, 0, M.MAV_TYPE_SURFACE_BOAT,
+                          M.MAV_AUTOPILOT_INVALID, 0, M.MAV_STATE_ACTIVE, 3)
+            else:
+                ship.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_SURFACE_BOAT,
+                                                      M.MAV_AUTOPILOT_INVALID, 0, 0,
+                                                      M.MAV_STATE_ACTIVE, 3))
         elif name == "ODOMETRY":
             self.send_ship_odometry()
 
     def send_ship_odometry(self) -> None:
         """The pad as ODOMETRY (docs/mavlink.md): LOCAL_NED position and velocity, deck q."""
         s = self.server
-        if s.ship is None:
+        ship = s.ship
+        if ship is None:
             return
         d = s.plant.deck_sample()
-        pcov = [float(d.pos_var_m2)] + [0.0] * 20
-        vcov = [float(d.vel_var_m2_s2)] + [0.0] * 20
+        pvar, vvar = float(d.pos_var_m2), float(d.vel_var_m2_s2)
+        x, y, z = (float(a) for a in d.pos_ned_m[:3])
+        vx, vy, vz = (float(a) for a in d.vel_ned_m_s[:3])
         w = d.omega_frd_rad_s
-        s.ship.send(M.MAVLink_odometry_message(
-            s.time_us, M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_NED,
-            float(d.pos_ned_m[0]), float(d.pos_ned_m[1]), float(d.pos_ned_m[2]),
-            q_tuple(d.q_ned_to_frd), float(d.vel_ned_m_s[0]), float(d.vel_ned_m_s[1]),
-            float(d.vel_ned_m_s[2]), float(w[0]), float(w[1]), float(w[2]), pcov, vcov, 0,
-            M.MAV_ESTIMATOR_TYPE_NAIVE, int(min(max(d.quality, 0), 100))))
+        w0, w1, w2 = float(w[0]), float(w[1]), float(w[2])
+        q = q_tuple(d.q_ned_to_frd)
+        quality = int(min(max(d.quality, 0), 100))
+        if fast_ok(ship.mav):
+            send_fast(ship.mav, FP.ODOMETRY, s.time_us, x, y, z, *q, vx, vy, vz, w0, w1, w2,
+                      pvar, *_ZERO20, vvar, *_ZERO20, M.MAV_FRAME_LOCAL_NED,
+                      M.MAV_FRAME_LOCAL_NED, 0, M.MAV_ESTIMATOR_TYPE_NAIVE, quality)
+            return
+        pcov = [pvar] + [0.0] * 20
+        vcov = [vvar] + [0.0] * 20
+        ship.send(M.MAVLink_odometry_message(
+            s.time_us, M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_NED, x, y, z, q, vx, vy, vz,
+            w0, w1, w2, pcov, vcov, 0, M.MAV_ESTIMATOR_TYPE_NAIVE, quality))
 
     # -- on demand -------------------------------------------------------------------------------
     def send_statustext(self, severity: int, text: str) -> None:

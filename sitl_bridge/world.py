@@ -247,7 +247,7 @@ class World(StepKernels):
         Long holds are done in chunks of at most :data:`MAX_CHUNK_STEPS` steps (bounded memory)."""
         if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 1:
             raise ConfigError(f"n_steps={n_steps!r}: expected an integer >= 1")
-        setpoint.validate(self.batch)
+        self._validate_setpoint(setpoint)  # skipped for the values last validated
         self._setpoint = setpoint
         left = int(n_steps)
         while left > 0:

@@ -76,6 +76,13 @@ class ForcingSeries:
         self._wind_knot_steps = max(1, int(round(WIND_KNOT_S * physics_rate_hz)))
         self._hermite = _hermite5_basis(np.arange(self._deck_knot_steps + 1) / self._deck_knot_steps,
                                         self._deck_knot_steps * self.dt_s)
+        # (k - ka) / spacing for k - ka = 0..spacing: the wind's interpolation weights
+        self._wind_frac = np.arange(self._wind_knot_steps + 1) / self._wind_knot_steps
+        # the last knots returned for each cache (by id): (j0, j1, knots)
+        self._kn_memo: dict[int, tuple[int, int, list[int]]] = {}
+        # the last knot interval's deck coefficients and wind difference, by their knots' values
+        self._coef_cache: tuple[Any, Any, Array] | None = None
+        self._delta_cache: tuple[Array, Array, Array] | None = None
 
     def _knots(self, cache: dict[int, Any], spacing: int, k0: int, n: int,
                evaluate: Callable[[Array], tuple[Array, ...]]) -> list[int]:
@@ -83,14 +90,19 @@ class ForcingSeries:
         their values in ``cache`` (evaluated once each, older knots dropped)."""
         j0 = k0 // spacing
         j1 = max(-(-(k0 + n) // spacing), j0 + 1)
+        memo = self._kn_memo.get(id(cache))
+        if memo is not None and memo[0] == j0 and memo[1] == j1:
+            return memo[2]  # the knots of the last chunk: cached then, nothing older left
         kn = [j * spacing for j in range(j0, j1 + 1)]
+        self._kn_memo[id(cache)] = (j0, j1, kn)
         missing = [k for k in kn if k not in cache]
         if missing:
             vals = evaluate(self.dt_s * np.asarray(missing, dtype=float))
             for i, k in enumerate(missing):
                 cache[k] = tuple(v[i] for v in vals)
-        for k in [k for k in cache if k < kn[0]]:
-            del cache[k]
+        if len(cache) > len(kn):  # (the cache holds kn: equal sizes, nothing older)
+            for k in [k for k in cache if k < kn[0]]:
+                del cache[k]
         return kn
 
     def deck_series(self, k0: int, t0: float, n: int) -> tuple[Array, Array, Array]:
@@ -107,6 +119,12 @@ class ForcingSeries:
             return self.deck.evaluate_block(t0, dt, n + 1)
         sp = self._deck_knot_steps
         kn = self._knots(self._deck_cache, sp, k0, n, self.deck.evaluate)
+        if len(kn) == 2:  # the chunk within one knot interval: its rows directly
+            ka = kn[0]
+            hv, hd, ha = self._hermite
+            lo, hi = k0 - ka, k0 + n - ka + 1
+            coef = self._deck_coef(ka, ka + sp)
+            return hv[lo:hi] @ coef, hd[lo:hi] @ coef, ha[lo:hi] @ coef
         b = self.batch
         out_h, out_r, out_a = np.empty((n + 1, b)), np.empty((n + 1, b)), np.empty((n + 1, b))
         for ka, kb in zip(kn[:-1], kn[1:], strict=True):
@@ -114,13 +132,22 @@ class ForcingSeries:
             if hi < lo:
                 continue
             bh, br, ba = (m_[lo - ka:hi - ka + 1] for m_ in self._hermite)  # (L + 1, 6) each
-            ya, yb = self._deck_cache[ka], self._deck_cache[kb]
-            coef = np.stack([ya[0], ya[1], ya[2], yb[0], yb[1], yb[2]])  # (6, B)
+            coef = self._deck_coef(ka, kb)
             sl = slice(lo - k0, hi - k0 + 1)
             out_h[sl] = bh @ coef
             out_r[sl] = br @ coef
             out_a[sl] = ba @ coef
         return out_h, out_r, out_a
+
+    def _deck_coef(self, ka: int, kb: int) -> Array:
+        """The (6, B) Hermite coefficients of the knot interval [ka, kb] (built once)."""
+        ya, yb = self._deck_cache[ka], self._deck_cache[kb]
+        hit = self._coef_cache
+        if hit is not None and hit[0] is ya and hit[1] is yb:
+            return hit[2]
+        coef = np.stack([ya[0], ya[1], ya[2], yb[0], yb[1], yb[2]])  # (6, B)
+        self._coef_cache = (ya, yb, coef)
+        return coef
 
     def wind_series(self, k0: int, t0: float, n: int) -> Array:
         """Wind force (n, 3, B) N at t0 + k dt (t0 = k0 dt), k = 0..n-1: exact on a grid of knots
@@ -133,12 +160,30 @@ class ForcingSeries:
             return (np.ascontiguousarray(self.wind.force_ned_n(t, kw).transpose(0, 2, 1)),)  # (K, 3, B)
 
         kn = self._knots(self._wind_cache, sp, k0, n, ev)
+        frac = self._wind_frac
+        if len(kn) == 2:  # the chunk within one knot interval: one expression, no copy
+            ka = kn[0]
+            fa, d = self._wind_delta(ka)
+            s = frac[k0 - ka:k0 + n - ka][:, None, None]
+            out: Array = fa[None] + s * d[None]
+            return out
         out = np.empty((n, 3, self.batch))
         for ka, kb in zip(kn[:-1], kn[1:], strict=True):
             lo, hi = max(ka, k0), min(kb, k0 + n - 1)
             if hi < lo:
                 continue
-            s = ((np.arange(lo, hi + 1) - ka) / sp)[:, None, None]
-            fa, fb = self._wind_cache[ka][0], self._wind_cache[kb][0]
-            out[lo - k0:hi - k0 + 1] = fa[None] + s * (fb - fa)[None]
+            s = frac[lo - ka:hi - ka + 1][:, None, None]
+            fa, d = self._wind_delta(ka)
+            out[lo - k0:hi - k0 + 1] = fa[None] + s * d[None]
         return out
+
+    def _wind_delta(self, ka: int) -> tuple[Array, Array]:
+        """The wind force at knot ``ka`` and its difference to the next knot (built once)."""
+        fa = self._wind_cache[ka][0]
+        fb = self._wind_cache[ka + self._wind_knot_steps][0]
+        hit = self._delta_cache
+        if hit is not None and hit[0] is fa and hit[1] is fb:
+            return fa, hit[2]
+        d = fb - fa
+        self._delta_cache = (fa, fb, d)
+        return fa, d

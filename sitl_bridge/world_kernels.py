@@ -26,8 +26,26 @@ __all__ = ["StepKernels"]
 Array = NDArray[np.float64]
 
 
+def setpoint_key(sp: InnerSetpoint) -> tuple[object, ...] | None:
+    """What an :class:`InnerSetpoint`'s validation and the scalar controller's ``prepare`` read:
+    the four arrays' types, shapes, dtypes and bytes (None if one is not an array). Equal keys
+    mean equal values, so a check or a preparation done for one holds for the other."""
+    q, f, t, a = sp.q_sp_ned_to_frd, sp.body_rate_ff_frd_rad_s, sp.thrust_n, sp.angle_boost
+    if not (isinstance(q, np.ndarray) and isinstance(f, np.ndarray) and isinstance(t, np.ndarray)
+            and isinstance(a, np.ndarray)):
+        return None
+    return (type(q), type(f), type(t), type(a), q.shape, f.shape, t.shape, a.shape, q.dtype,
+            f.dtype, t.dtype, a.dtype, q.tobytes(), f.tobytes(), t.tobytes(), a.tobytes())
+
+
 class StepKernels:
     """The physics-step loops of :class:`sitl_bridge.world.World` (module docstring)."""
+
+    # the setpoint last validated and last prepared by the scalar controller (setpoint_key)
+    _sp_valid_key: tuple[object, ...] | None = None
+    _sp_prep_key: tuple[object, ...] | None = None
+    _sp_step: tuple[InnerSetpoint, tuple[object, ...] | None] | None = None  # (sp, key) of step
+    _inv_j_t: tuple[Array, float, float, float] | None = None  # (_inv_j, its entries as floats)
 
     # built by World.__init__
     vehicle: VehicleParams
@@ -51,6 +69,17 @@ class StepKernels:
     _fbuf: Array
     _mbuf: Array
     _accel: Array
+    batch: int
+
+    def _validate_setpoint(self, sp: InnerSetpoint) -> None:
+        """``sp.validate(batch)``, skipped when ``sp`` holds the values last validated (a held
+        setpoint is handed in again at every event)."""
+        key = setpoint_key(sp)
+        self._sp_step = (sp, key)
+        if key is not None and key == self._sp_valid_key:
+            return
+        sp.validate(self.batch)
+        self._sp_valid_key = key
 
     def _run_numpy(self, sp: InnerSetpoint, n: int, t0: float, wind_acc: Array, pad_z: Array,
                    pad_v: Array, active: bool) -> None:
@@ -105,7 +134,12 @@ class StepKernels:
                     pad_v: Array, active: bool) -> None:
         ctrl, f, contact = self._sctrl, self._sstep, self.contact
         assert ctrl is not None and f is not None
-        ctrl.prepare(sp, 0)
+        held = self._sp_step  # the key World.step has just taken of this setpoint (once)
+        self._sp_step = None
+        key = held[1] if held is not None and held[0] is sp else setpoint_key(sp)
+        if key is None or key != self._sp_prep_key:  # prepare is a function of sp alone
+            ctrl.prepare(sp, 0)
+            self._sp_prep_key = key
         x = self._stepper.x
         xs = x[:, 0].tolist()
         acc = wind_acc[:, :, 0].tolist()
@@ -119,7 +153,10 @@ class StepKernels:
         v_before = xs[3:6]
         forces, events = contact.forces_scalar, contact.update_events_scalar
         inv_m, dt = 1.0 / m, self.dt_s
-        ij0, ij1, ij2 = (float(v) for v in ij)
+        ijt = self._inv_j_t
+        if ijt is None or ijt[0] is not ij:
+            ijt = self._inv_j_t = (ij, float(ij[0]), float(ij[1]), float(ij[2]))
+        _, ij0, ij1, ij2 = ijt
         if active:
             pz_l = pad_z[:, 0].tolist()
             pv_l = [tuple(r) for r in pad_v[:, 0, :].tolist()]
@@ -159,4 +196,6 @@ class StepKernels:
                 v_before = xs[3:6]
             xs = f(xs, cmd, ak, ang)
         x[:, 0] = xs
-        self._accel = ((np.asarray(xs[3:6]) - np.asarray(v_before)) / self.dt_s)[None, :]
+        # (v - v_before) / dt per component: the same IEEE operations as on arrays
+        self._accel = np.array([[(xs[3] - v_before[0]) / dt, (xs[4] - v_before[1]) / dt,
+                                 (xs[5] - v_before[2]) / dt]])

@@ -15,7 +15,7 @@
    Each case prints the real-time factor by the wall clock (simulated s / wall s) and by the
    process's CPU time (simulated s / CPU s of this process, ``time.process_time``): on a loaded
    machine the wall figure falls with the load, the CPU figure much less. ``--speed-only``
-   skips the real-time jitter runs.
+   skips the real-time jitter runs; ``--case offboard/lockstep`` runs only that speed case.
 
 2. **Real-time jitter** for ATTITUDE (100 Hz), LOCAL_POSITION_NED (30 Hz) and the ship's
    ODOMETRY (50 Hz): the median, 99th percentile and maximum of ``|interval - nominal|`` (the
@@ -94,13 +94,17 @@ def _server(argv: list[str], links=None):
     return server
 
 
-def bench_speed(sim_s: float, repeats: int) -> dict[str, float]:
+SPEED_CASES = {
+    "hold/selfstep": (["--clock", "selfstep", "--url", "udpout:127.0.0.1:9"], None),
+    "offboard/lockstep": (["--clock", "lockstep"], "echo"),
+}
+
+
+def bench_speed(sim_s: float, repeats: int, only: list[str] | None = None) -> dict[str, float]:
     out: dict[str, float] = {}
-    cases = {
-        "hold/selfstep": (["--clock", "selfstep", "--url", "udpout:127.0.0.1:9"], None),
-        "offboard/lockstep": (["--clock", "lockstep"], "echo"),
-    }
-    for name, (argv, link) in cases.items():
+    for name, (argv, link) in SPEED_CASES.items():
+        if only and name not in only:
+            continue
         load0 = _cpu_busy()
         speeds, cpu_speeds = [], []
         for _ in range(repeats):
@@ -247,8 +251,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=3, help="speed runs per case (median)")
     ap.add_argument("--realtime-s", type=float, default=12.0, help="length of the real-time run (s)")
     ap.add_argument("--speed-only", action="store_true", help="skip the real-time jitter runs")
+    ap.add_argument("--case", action="append", choices=sorted(SPEED_CASES),
+                    help="run only this speed case (repeatable; default: all)")
     args = ap.parse_args(argv)
-    bench_speed(args.sim_s, args.repeats)
+    bench_speed(args.sim_s, args.repeats, args.case)
     if args.speed_only:
         return 0
     bench_jitter_sender(args.realtime_s)
