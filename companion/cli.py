@@ -20,6 +20,7 @@ nothing; ``tcpin:HOST:PORT`` binds HOST.
 from __future__ import annotations
 
 import argparse
+import gc
 import logging
 import math
 import signal
@@ -251,6 +252,12 @@ def main(argv: list[str] | None = None) -> int:
         daemon.request_stop(f"signal {signal.Signals(signum).name}")
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    # The loaded modules (numpy, pymavlink's dialect: some 10^5 objects) live as long as the
+    # process: out of the collector's generations with them, so that the collections the ticks'
+    # allocations trigger scan only what the loop made; and the young generation less often.
+    gc.collect()
+    gc.freeze()
+    gc.set_threshold(10000, 20, 20)
     try:
         code = daemon.run(max_wall_s=args.max_time)
     except Exception as exc:  # noqa: BLE001 - the last line of defence: one line, status 1

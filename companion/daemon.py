@@ -1,31 +1,24 @@
 """The companion daemon: the landing's tick loop on the telemetry's clock.
 
-One control tick per LOCAL_POSITION_NED from the autopilot (``docs/mavlink.md``): the tick
-reads the latest ATTITUDE_QUATERNION and deck ODOMETRY, computes the phase's reference, runs
-:class:`companion.control.law.LandingController`, answers with one SET_ATTITUDE_TARGET whose
-``time_boot_ms`` echoes the telemetry's (the simulator's lockstep waits for it), publishes
-NAMED_VALUE_FLOAT ``ell_V``, ``ell_e1``, ``ell_e2``, evaluates the state machine
-(:func:`companion.statemachine.transition`) and writes a row of ``ticks.csv``
+One control tick per LOCAL_POSITION_NED from the autopilot (``docs/mavlink.md``): the tick reads
+the latest ATTITUDE_QUATERNION and deck ODOMETRY, computes the phase's reference, runs
+:class:`companion.control.law.LandingController` and answers with one SET_ATTITUDE_TARGET whose
+``time_boot_ms`` echoes the telemetry's (the simulator's lockstep waits for it); only after that
+send it publishes NAMED_VALUE_FLOAT ``ell_V``, ``ell_e1``, ``ell_e2`` (every
+:data:`~companion.daemon_config.ELL_DECIMATION`-th tick), updates the timers, evaluates the state
+machine (:func:`companion.statemachine.transition`) and writes a row of ``ticks.csv``
 (:mod:`companion.daemon_record`).
 
-Between ticks the loop waits on the sockets (select, at most 50 ms), services the link
-(heartbeat, command and parameter retries) and steps the current task (:mod:`companion.tasks`:
-setup, engage, disarm), each a generator that yields to the loop, so nothing ever blocks the
-ticks. Every wait has a deadline. A bad packet is rejected and counted by :mod:`companion.link`;
-an exception inside a tick is logged and counted and the last setpoint is repeated: the loop
-never dies on input.
-
-Faults (``docs/safety.md``): each loop iteration reads input for at most ``rx_budget_ms``
-before it ticks, so a flood cannot stall the ticks; rejected input is reported every
-``health_period_s`` (:class:`~companion.daemon_record.HealthReport`); an autopilot-link
-outage in flight enters LINK_LOST (:mod:`companion.tasks.linkloss`).
-
-Shutdown (:meth:`Daemon.request_stop`, called from SIGINT / SIGTERM handlers, or the end of the
-landing): if the companion is flying the vehicle it sends the safe setpoint (level at the held
-heading, hover thrust) and asks the autopilot for its hold mode (bounded wait for the ACK), then
-records the outcome and flushes and closes every log.
+Between ticks the loop waits on the sockets (select, at most 50 ms), services the link and steps
+the current task (:mod:`companion.tasks`: setup, engage, disarm), a generator that yields to the
+loop, so nothing blocks the ticks; every wait has a deadline. A bad packet is rejected and counted
+by :mod:`companion.link`; an exception inside a tick is logged and counted and the last setpoint
+repeated. Faults (``docs/safety.md``): each iteration reads input for at most ``rx_budget_ms``;
+rejected input is reported every ``health_period_s``; an autopilot-link outage in flight enters
+LINK_LOST (:mod:`companion.tasks.linkloss`). Shutdown (:meth:`Daemon.request_stop`, from SIGINT /
+SIGTERM or the landing's end): if flying, the safe setpoint (level, hover thrust) and the hold mode
+(bounded wait for the ACK), then the outcome is recorded and every log closed.
 """
-
 from __future__ import annotations
 
 import logging
@@ -46,6 +39,7 @@ from companion.autopilot import (
 from companion.control.baseline import make_controller
 from companion.control.law import Command, LandingController, Measurement, Reference
 from companion.daemon_config import (
+    ELL_DECIMATION,
     WALL_GUARD_FACTOR,
     DaemonConfig,
     ExitCode,
@@ -79,6 +73,9 @@ from companion.tasks.linkloss import hold_on_failure, request_hold_mode
 from companion.tasks.setup import setup_task
 
 log = logging.getLogger(__name__)
+
+_NOT_LIVE = np.zeros(1, dtype=bool)
+_NOT_LIVE.flags.writeable = False  # the live mask of a tick without attitude (read only)
 
 
 class Daemon:
@@ -322,7 +319,7 @@ class Daemon:
         if self.phase is Phase.LINK_LOST and self.link_back_tel_s is None and self.link.autopilot_age_s() <= \
                 self.profile.heartbeat_timeout_s:
             self.link_back_tel_s = t
-        if np.isnan(self.proc.deck_mean[0]):
+        if math.isnan(self.proc.deck_mean[0]):
             self._update_deck_mean(t)
         att = self.link.attitude
         valid = att is not None and self.link.attitude_age_s() <= self.profile.attitude_timeout_s
@@ -333,7 +330,7 @@ class Daemon:
             self._step_task()
         cmd: Command | None = None
         meas: Measurement | None = None
-        live = np.zeros(1, dtype=bool)
+        live = _NOT_LIVE
         if att is not None:
             self.proc.hold_yaw(att.q_ned_to_frd)
             try:
@@ -347,10 +344,13 @@ class Daemon:
                 if self.tick_errors == 1:
                     log.exception("tick failed (counted; the last setpoint is repeated)")
                 cmd, valid = None, False
-        self.proc.update_invalid(np.array([valid]), dt)
         sent = self._send_tick(pos, cmd)
         latency_us = (self.clock() - pos.rx_wall_s) * 1e6 if sent else math.nan
-        self._update_deck_mean(t)  # after the setpoint is out: it only feeds the frozen-deck references
+        # after the setpoint is out: what only feeds the state machine and the next ticks
+        if sent and cmd is not None and self.ticks % ELL_DECIMATION == 0:
+            self._send_ellipsoid(pos, cmd)
+        self.proc.update_invalid(np.array([valid]), dt)
+        self._update_deck_mean(t)  # it only feeds the frozen-deck references
         if cmd is not None and meas is not None:  # the law ran on a measurement
             self._last_cmd = cmd
             self.last_e = (float(cmd.e1_m), float(cmd.e2_m_s))
@@ -375,11 +375,15 @@ class Daemon:
             self.link.defer_replies = True  # the world runs: answers act at frames from now on
         if self.phase is Phase.STREAM and self.stream_t0 is None:
             self.stream_t0 = pos.time_s
-        if cmd is not None:
-            self.link.send_named_value_float(pos.time_boot_ms, "ell_V", float(cmd.v_noise))
-            self.link.send_named_value_float(pos.time_boot_ms, "ell_e1", float(cmd.e1_m))
-            self.link.send_named_value_float(pos.time_boot_ms, "ell_e2", float(cmd.e2_m_s))
         return True
+
+    def _send_ellipsoid(self, pos: PositionSample, cmd: Command) -> None:
+        """NAMED_VALUE_FLOAT ``ell_V``, ``ell_e1``, ``ell_e2`` (every :data:`ELL_DECIMATION`-th
+        tick: a ground station's plot, not three more packs and sends on every tick)."""
+        tb = pos.time_boot_ms
+        self.link.send_named_value_float(tb, "ell_V", float(cmd.v_noise))
+        self.link.send_named_value_float(tb, "ell_e1", float(cmd.e1_m))
+        self.link.send_named_value_float(tb, "ell_e2", float(cmd.e2_m_s))
 
     def _accumulate(self, t: float, dt: float, pos: PositionSample, meas: Measurement, cmd: Command,
                     live: np.ndarray) -> None:

@@ -19,6 +19,11 @@ WALL_GUARD_FACTOR = 10.0
 wall time (a simulator that stands still must not hold the daemon forever); lockstep runs
 faster than real time, so the guard never decides a seeded run."""
 
+ELL_DECIMATION = 5
+"""The NAMED_VALUE_FLOAT ``ell_V``, ``ell_e1``, ``ell_e2`` go out on every ELL_DECIMATION-th tick
+(10 Hz at the 50 Hz telemetry): they are for a ground station's plot, and three more packs and
+sends on every tick were a tenth of the tick's time (``ticks.csv`` has every tick's values)."""
+
 
 class ExitCode(IntEnum):
     """Exit status of ``companion`` (documented in ``companion --help``)."""

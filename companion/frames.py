@@ -18,6 +18,8 @@ Every function accepts arrays with leading batch dimensions (quaternions ``(...,
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -158,6 +160,16 @@ def euler_from_quat(q_ned_to_frd: ArrayLike) -> tuple[Array, Array, Array]:
     Pitch is in [-pi/2, pi/2]; at the gimbal lock the split between roll and yaw is arbitrary.
     """
     q = np.asarray(q_ned_to_frd, dtype=float)
+    if q.shape == (4,):
+        # one attitude (the daemon's tick): the same operations on floats, numpy's results bit for
+        # bit (math's atan2 and asin are numpy's on this platform: tests/companion/test_single_path.py)
+        w, x, y, z = q.tolist()
+        s = 2 * (w * y - z * x)
+        s = s if (s != s or s >= -1.0) else -1.0  # np.clip(s, -1, 1), NaN kept
+        s = s if (s != s or s <= 1.0) else 1.0
+        f64 = np.float64
+        return (f64(math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))), f64(math.asin(s)),
+                f64(math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))))
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
     pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))

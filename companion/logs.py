@@ -3,13 +3,13 @@
 * ``<dir>/companion.tlog``: every MAVLink frame sent and received, each preceded by its wall
   time as an 8-byte big-endian count of microseconds since the Unix epoch, the format pymavlink
   writes and reads (``mavlogdump.py companion.tlog``).
-* ``<dir>/ticks.csv``: one row per control tick (:data:`TICK_FIELDS`), flushed row by row so
-  that a crash leaves a readable file whose last row is the last tick computed.
+* ``<dir>/ticks.csv``: one row per control tick (:data:`TICK_FIELDS`), written in whole rows
+  every 0.25 s, so that a crash leaves a readable file that lacks at most the last 0.25 s of ticks.
 * ``<dir>/run.json``: the run's identity (files with their SHA-256, autopilot, hover thrust,
   versions), the health counters every ``health_period_s``, then its outcome and counters;
   rewritten atomically (write a temporary file, then rename), so it is always whole JSON.
 
-A crash leaves readable files: ``ticks.csv`` is flushed row by row, ``companion.tlog`` written
+A crash leaves readable files: ``ticks.csv`` is written in whole rows, ``companion.tlog`` written
 in whole frames (:class:`TlogWriter`), ``run.json`` replaced atomically, ``companion.log``
 flushed per record by :mod:`logging`.
 
@@ -126,6 +126,11 @@ class TlogWriter:
 
 
 def _fmt(v: Any) -> str:
+    t = type(v)
+    if t is float:
+        return "nan" if v != v else f"{v:.6g}"
+    if t is str:
+        return v  # type: ignore[no-any-return]
     if isinstance(v, bool):
         return "1" if v else "0"
     if isinstance(v, float):
@@ -136,13 +141,21 @@ def _fmt(v: Any) -> str:
 
 
 class TickRecorder:
-    """``ticks.csv``: one row per tick, each row flushed (a crash leaves every computed tick)."""
+    """``ticks.csv``: one row per tick, gathered in memory and written whole (one write and
+    flush) every ``flush_period_s`` of wall time: a crash leaves a file of whole rows that lacks
+    at most the last ``flush_period_s`` of ticks (a write syscall per tick was a tenth of the
+    companion's CPU)."""
 
-    def __init__(self, path: str | Path, fields: tuple[str, ...] = TICK_FIELDS):
+    def __init__(self, path: str | Path, fields: tuple[str, ...] = TICK_FIELDS, flush_period_s: float = 0.25,
+                 clock: Callable[[], float] = time.monotonic):
         self.path = Path(path)
         self.fields = fields
         self._f: TextIO | None = None
         self.rows = 0
+        self.flush_period_s = float(flush_period_s)
+        self.clock = clock
+        self._pending: list[str] = []
+        self._last_flush = 0.0
 
     def open(self) -> TickRecorder:
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -151,18 +164,34 @@ class TickRecorder:
         if new:
             self._f.write(",".join(self.fields) + "\n")
             self._f.flush()
+        self._last_flush = self.clock()
         return self
 
     def write(self, row: Mapping[str, Any]) -> None:
         if self._f is None:
             return
-        self._f.write(",".join(_fmt(row.get(k, "")) for k in self.fields) + "\n")
-        self._f.flush()
+        get = row.get
+        # _fmt inlined for the common cells (python floats, text): a call per cell was most of it
+        self._pending.append(",".join([
+            (("nan" if v != v else format(v, ".6g")) if (t := type(v)) is float else v if t is str else _fmt(v))
+            for v in [get(k, "") for k in self.fields]]) + "\n")
         self.rows += 1
+        now = self.clock()
+        if now - self._last_flush >= self.flush_period_s:
+            self.flush()
+
+    def flush(self) -> None:
+        """Write the gathered rows whole and flush them to the file."""
+        self._last_flush = self.clock()
+        if self._f is None or not self._pending:
+            return
+        data, self._pending = "".join(self._pending), []
+        self._f.write(data)
+        self._f.flush()
 
     def close(self) -> None:
         if self._f is not None:
-            self._f.flush()
+            self.flush()
             try:
                 os.fsync(self._f.fileno())
             except OSError:

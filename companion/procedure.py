@@ -39,6 +39,20 @@ from companion import frames
 from companion.constants import GRAVITY_M_S2
 from companion.control import reference as refs
 from companion.control.law import Command, Measurement, Reference
+from companion.procedure_math import (
+    _CLIMBING,
+    _CODE,
+    _DESCEND,
+    _HOLD,
+    _LIVE,
+    _PREFLIGHT_TRANSFER_OFF,
+    _TOUCHDOWN,
+    _TRACKING,
+    PHASES,
+    _descent_one,
+    _mask,
+    _quintic_one,
+)
 from companion.statemachine import Phase
 
 if TYPE_CHECKING:
@@ -50,25 +64,6 @@ if TYPE_CHECKING:
         ...
 else:
     _f64 = np.float64
-
-PHASES: tuple[Phase, ...] = tuple(Phase)
-"""Phase of each code in :attr:`LandingProcedure.codes` (the enum's order)."""
-_CODE = {ph: i for i, ph in enumerate(PHASES)}
-
-
-def _mask(*phases: Phase) -> np.ndarray:
-    """A lookup table over the codes: ``_mask(...)[codes]`` is "in one of ``phases``" (B,), a
-    gather (np.isin costs some 20 us a call, which the daemon's tick paid five times)."""
-    m = np.zeros(len(PHASES), dtype=bool)
-    m[[_CODE[p] for p in phases]] = True
-    return m
-
-
-_LIVE = _mask(Phase.CLIMB, Phase.TRACK, Phase.DESCEND, Phase.TOUCHDOWN, Phase.WAVE_OFF)
-_TRACKING = _mask(Phase.TRACK, Phase.DESCEND, Phase.TOUCHDOWN)
-_CLIMBING = _mask(Phase.CLIMB, Phase.WAVE_OFF)
-_PREFLIGHT_TRANSFER_OFF = _mask(Phase.WAIT_LINK, Phase.STREAM, Phase.ENGAGE)
-
 
 class LandingProcedure:
     """The landing procedure of B landings (see the module notes); ``profile`` a
@@ -120,6 +115,9 @@ class LandingProcedure:
     def update_deck_mean(self, t: float, pad_pos_ned_m: np.ndarray, deck_ok: np.ndarray) -> None:
         """Low-pass the deck height where the deck data are fresh: d_s = -z_pad - pad_above_deck,
         d <- d_s at first, then d + (d_s - d) min(1, dt / tau), dt clipped to [0, 1] s."""
+        if self.b == 1 and self.single_path:
+            self._update_deck_mean_one(t, pad_pos_ned_m, deck_ok)
+            return
         ok = np.asarray(deck_ok, dtype=bool)
         if not ok.any():
             return
@@ -132,6 +130,24 @@ class LandingProcedure:
         self.deck_mean = np.where(ok, mean, self.deck_mean)
         self.deck_mean_t = np.where(ok, t, self.deck_mean_t)
         self.pad_xy = np.where(ok[:, None], pad[:, :2], self.pad_xy)
+
+    def _update_deck_mean_one(self, t: float, pad_pos_ned_m: np.ndarray, deck_ok: np.ndarray) -> None:
+        """:meth:`update_deck_mean` at B = 1 in floats (the same operations)."""
+        if not bool(np.ravel(deck_ok)[0]):
+            return
+        px, py, pz = np.ravel(np.asarray(pad_pos_ned_m, dtype=float)).tolist()
+        ds = -pz - self.p.pad_above_deck_m
+        dm = float(self.deck_mean[0])
+        new = math.isnan(dm)
+        d = t - (t if new else float(self.deck_mean_t[0]))
+        d = d if (d != d or d >= 0.0) else 0.0  # np.clip(d, 0, 1)
+        dt = d if (d != d or d <= 1.0) else 1.0
+        x = dt / self.p.deck_mean_time_constant_s
+        gain = x if (x != x or x < 1.0) else 1.0  # np.minimum(1.0, x)
+        self.deck_mean[0] = ds if new else dm + (ds - dm) * gain
+        self.deck_mean_t[0] = t
+        self.pad_xy[0, 0] = px
+        self.pad_xy[0, 1] = py
 
     def frozen_pad(self) -> tuple[np.ndarray, np.ndarray]:
         """The frozen pad (B, 3) at the mean deck (0 before any deck) and its zero velocity; its
@@ -162,12 +178,18 @@ class LandingProcedure:
     # -- references ---------------------------------------------------------------------------------
     def hold_yaw(self, q_ned_to_frd: np.ndarray) -> None:
         """Hold the current yaw where none is held yet."""
+        if not np.isnan(self.yaw_hold).any():
+            return  # all held (every tick after the first): nothing to compute
         yaw = np.asarray(frames.yaw_of(np.asarray(q_ned_to_frd, dtype=float).reshape(self.b, 4)), dtype=float)
         self.yaw_hold = np.where(np.isnan(self.yaw_hold), yaw, self.yaw_hold)
 
     def reference(self, t: float, meas: Measurement) -> Reference:
         """The phase's reference (see the module notes); ``meas`` is :meth:`measurement`'s.
-        Shapes follow ``meas`` (B = 1 with unbatched arrays gives scalars)."""
+        Shapes follow ``meas`` (B = 1 with unbatched arrays gives scalars; that case, the
+        daemon's, goes through :meth:`_reference_one` in plain floats, this array code being the
+        reference)."""
+        if self.b == 1 and self.single_path and np.ndim(meas.pos_ned_m) == 1:
+            return self._reference_one(t, meas)
         p = self.p
         b = self.b
         c = self.codes
@@ -221,9 +243,49 @@ class LandingProcedure:
                              off[0], off_v[0], off_a[0], bool(idle[0]))
         return Reference(h, hr, ha, yaw, off, off_v, off_a, idle)
 
+    def _reference_one(self, t: float, meas: Measurement) -> Reference:
+        """:meth:`reference` at B = 1 with an unbatched measurement, in floats (the same
+        operations: :func:`_quintic_one`, :func:`_descent_one`)."""
+        p = self.p
+        c = int(self.codes[0])
+        pos = np.asarray(meas.pos_ned_m, dtype=float).tolist()
+        pad = np.asarray(meas.pad_pos_ned_m, dtype=float).tolist()
+        track = bool(_TRACKING[c]) and not math.isnan(float(self.track_t0[0]))
+        climb = bool(_CLIMBING[c]) and not math.isnan(float(self.climb[0, 0]))
+        hold = c == _HOLD
+        other = not (track or climb or hold)
+        tr_t0 = float(self.transfer_t0[0])
+        tr_dur = float(self.transfer_dur[0])
+        if not math.isnan(tr_t0) and t - tr_t0 >= tr_dur:
+            self.transfer_t0[0] = tr_t0 = math.nan
+        o_n = o_e = ov_n = ov_e = oa_n = oa_e = 0.0
+        if not math.isnan(tr_t0) and not _PREFLIGHT_TRANSFER_OFF[c]:
+            tt = t - tr_t0
+            o0n, o0e = self.transfer_off0[0].tolist()
+            o_n, ov_n, oa_n = _quintic_one(tt, tr_dur, o0n, 0.0, 0.0, 0.0)
+            o_e, ov_e, oa_e = _quintic_one(tt, tr_dur, o0e, 0.0, 0.0, 0.0)
+        h, hr, ha = float(p.safe_height_m), 0.0, 0.0
+        if track:
+            h, hr, ha = _descent_one(self._landing_descent(), t - float(self.track_t0[0]))
+        if climb:
+            cl = [1.0 if math.isnan(v) else v for v in self.climb[0].tolist()]
+            h, hr, ha = _quintic_one(t - cl[0], cl[1], cl[2], cl[3], 0.0, cl[4])
+        if other:
+            hp = [x if math.isnan(y) else y for x, y in zip(pos, self.hold_pos[0].tolist(), strict=True)]
+            deck = -pad[2] - p.pad_above_deck_m
+            h, hr, ha = -hp[2] - deck, 0.0, 0.0
+            o_n, o_e = hp[0] - pad[0], hp[1] - pad[1]
+            ov_n = ov_e = oa_n = oa_e = 0.0
+        yaw = float(self.yaw_hold[0])
+        return Reference(_f64(h), _f64(hr), _f64(ha), _f64(0.0 if math.isnan(yaw) else yaw),
+                         np.array([o_n, o_e]), np.array([ov_n, ov_e]), np.array([oa_n, oa_e]), c == _TOUCHDOWN)
+
     # -- timers -------------------------------------------------------------------------------------
     def update_invalid(self, valid: np.ndarray, dt: float) -> None:
         """Time with invalid input (no fresh attitude, or a non-finite command): 0 when valid."""
+        if self.b == 1 and self.single_path:
+            self.invalid_s[0] = 0.0 if bool(np.ravel(valid)[0]) else float(self.invalid_s[0]) + dt
+            return
         v = np.asarray(valid, dtype=bool).reshape(self.b)
         self.invalid_s = np.where(v, 0.0, self.invalid_s + dt)
 
@@ -233,7 +295,14 @@ class LandingProcedure:
         Contact: the low-passed height above the pad (DESCEND, live deck) is at most
         ``touchdown_height_m`` and the low-passed push ``h_ddot - (T_prev c_prev / m - g)``
         (h_ddot from the telemetry's vz, T c the previous command's vertical thrust) is at least
-        ``touchdown_force_m_s2``; both filters ``x <- x + k (x_new - x)``, k = min(1, dt / tau)."""
+        ``touchdown_force_m_s2``; both filters ``x <- x + k (x_new - x)``, k = min(1, dt / tau).
+
+        One landing (B = 1, the daemon's) goes through :meth:`_accumulate_one` in plain floats
+        (numpy's per-call overhead was most of this method's time there); this array code is the
+        reference, and ``tests/companion/test_single_path.py`` holds the two equal."""
+        if self.b == 1 and self.single_path:
+            self._accumulate_one(t, dt, meas, cmd, live)
+            return
         p = self.p
         b = self.b
         c = self.codes
@@ -274,6 +343,50 @@ class LandingProcedure:
             done = (tc >= dur) & ((np.abs(e1) <= p.climb_tolerance_m) | (tc >= dur + p.climb_timeout_s))
             self.climb_done = np.where(climbing, done, self.climb_done)
         self.last_v_noise = v.copy()
+
+    single_path = True
+    """B = 1 through the plain-float methods (:meth:`_accumulate_one`, :meth:`_reference_one`);
+    False: the array code, the reference, which the tests compare them with."""
+
+    def _accumulate_one(self, t: float, dt: float, meas: Measurement, cmd: Command, live: np.ndarray) -> None:
+        """:meth:`accumulate` at B = 1 in floats (the same operations)."""
+        p = self.p
+        c = int(self.codes[0])
+        pos_z = float(np.ravel(meas.pos_ned_m)[2])
+        vz = float(np.ravel(meas.vel_ned_m_s)[2])
+        pad_z = float(np.ravel(meas.pad_pos_ned_m)[2])
+        live0 = bool(np.ravel(live)[0])
+        e1 = float(np.ravel(cmd.e1_m)[0])
+        v = float(np.ravel(cmd.v_noise)[0])
+        rel_h = pad_z - pos_z if live0 else math.inf
+        desc = c == _DESCEND
+        k = 1.0 if p.touchdown_filter_s <= 0 else min(1.0, dt / p.touchdown_filter_s)
+        if dt > 0:
+            pvz, pth = float(self._prev_vz[0]), float(self._prev_thrust[0])
+            if not (math.isnan(pvz) or math.isnan(pth)):
+                h_ddot = -(vz - pvz) / dt
+                push = h_ddot - (pth * float(self._prev_tilt[0]) / self.vehicle.mass_kg - GRAVITY_M_S2)
+                push_f = float(self._push_f[0])
+                self._push_f[0] = push if math.isnan(push_f) else push_f + k * (push - push_f)
+        self._prev_vz[0] = vz
+        self._prev_thrust[0] = math.nan if c == _TOUCHDOWN else float(np.ravel(cmd.thrust_n)[0])
+        self._prev_tilt[0] = float(np.ravel(cmd.tilt_cos)[0])
+        if desc and math.isfinite(rel_h):
+            rf = float(self._rel_h_f[0])
+            rf = rel_h if math.isnan(rf) else rf + k * (rel_h - rf)
+        else:
+            rf = math.nan
+        self._rel_h_f[0] = rf
+        push_f = float(self._push_f[0])
+        contact = rf <= p.touchdown_height_m and push_f >= p.touchdown_force_m_s2
+        self.contact_s[0] = float(self.contact_s[0]) + dt if contact else 0.0
+        self.v_excess_s[0] = float(self.v_excess_s[0]) + dt if desc and v > 1.0 + p.wave_off_v_margin else 0.0
+        t0 = float(self.climb[0, 0])
+        if _CLIMBING[c] and not math.isnan(t0):
+            tc = t - t0
+            dur = float(self.climb[0, 1])
+            self.climb_done[0] = tc >= dur and (abs(e1) <= p.climb_tolerance_m or tc >= dur + p.climb_timeout_s)
+        self.last_v_noise[0] = v
 
     def inputs(self, i: int, t: float) -> dict[str, Any]:
         """The procedure's fields of :class:`companion.statemachine.Inputs` for member ``i``."""

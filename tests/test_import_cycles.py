@@ -20,12 +20,7 @@ PACKAGES = ("companion", "sitl_bridge", "gains", "tools")
 
 # Known cycles in packages this change does not own, to be removed by their owners: each entry
 # is the sorted tuple of an SCC's modules. The lead empties this list; do not add to it.
-KNOWN_CYCLES: set[tuple[str, ...]] = {
-    # companion/control (being split into a package in parallel): law imports single at module
-    # level, single imports law back (under TYPE_CHECKING and inside a function); not this
-    # change's to fix
-    ("companion.control.law", "companion.control.single"),
-}
+KNOWN_CYCLES: set[tuple[str, ...]] = set()
 
 
 def _module_name(path: Path) -> str:

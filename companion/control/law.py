@@ -17,7 +17,6 @@ Units and frames: local NED (m, m/s), attitude ``q_ned_to_frd``, heights up (``h
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -25,8 +24,15 @@ from numpy.typing import ArrayLike, NDArray
 
 from companion import frames
 from companion.constants import GRAVITY_M_S2
-from companion.control import altitude, lateral
+from companion.control import altitude, lateral, single
 from companion.control._num import arr
+from companion.control.contract import (
+    Command,
+    ControllerCounters,
+    ControllerState,
+    Measurement,
+    Reference,
+)
 from companion.control.monitor import EllipsoidMonitor
 from companion.control.thrust import ThrustMapping
 
@@ -38,100 +44,8 @@ if TYPE_CHECKING:
 Array = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
-
-@dataclass(frozen=True)
-class Measurement:
-    """What the controller sees at one tick (the vehicle from the autopilot, the pad from the ship)."""
-
-    pos_ned_m: Array
-    """Vehicle position (..., 3), local NED (LOCAL_POSITION_NED x, y, z)."""
-    vel_ned_m_s: Array
-    """Vehicle velocity (..., 3) (LOCAL_POSITION_NED vx, vy, vz)."""
-    q_ned_to_frd: Array
-    """Vehicle attitude (..., 4) (ATTITUDE_QUATERNION q1..q4)."""
-    pad_pos_ned_m: Array
-    """Landing pad position (..., 3) in the same local NED frame (ship ODOMETRY x, y, z)."""
-    pad_vel_ned_m_s: Array
-    """Landing pad velocity (..., 3) (ship ODOMETRY vx, vy, vz)."""
-
-
-@dataclass(frozen=True)
-class Reference:
-    """What the controller is asked to do at one tick."""
-
-    height_m: Array
-    """``H``: height above the deck's heave surface ``d_s`` (m)."""
-    height_rate_m_s: Array
-    height_accel_m_s2: Array
-    yaw_rad: Array
-    """Heading to hold (rad)."""
-    lateral_offset_ned_m: Array | float = 0.0
-    """Horizontal target relative to the pad (..., 2) (m); 0 = over the pad."""
-    lateral_offset_rate_m_s: Array | float = 0.0
-    lateral_offset_accel_m_s2: Array | float = 0.0
-    idle: Array | bool = False
-    """Where True: thrust to idle, level attitude (touchdown)."""
-
-
-@dataclass(slots=True)
-class Command:
-    """The controller's output and its internals (arrays of the batch shape)."""
-
-    q_ned_to_frd: Array
-    body_rates_frd_rad_s: Array
-    thrust: Array
-    """SET_ATTITUDE_TARGET.thrust in [0, 1] (per autopilot, :mod:`~companion.control.thrust`)."""
-    thrust_n: Array
-    """``T`` after saturation (N)."""
-    u_m_s2: Array
-    """Virtual control ``u = K e + d2H/dt2`` (m/s^2)."""
-    e1_m: Array
-    e2_m_s: Array
-    v_nominal: Array
-    v_noise: Array
-    deck_m: Array
-    """``d_s`` (m), height of the deck's heave surface."""
-    tilt_cos: Array
-    """Measured ``cos(phi) cos(theta)`` (-): ``T tilt_cos / m - g`` is the heave acceleration
-    this command produces (the daemon's contact observer uses it)."""
-    roll_sp_rad: Array
-    pitch_sp_rad: Array
-    wind_estimate_ned_m_s2: Array
-    """``d_hat`` (..., 2) after this tick's update."""
-    lateral_error_ned_m: Array
-    """``p - p_r`` (..., 2)."""
-    tilt_limited: BoolArray
-    thrust_saturated: BoolArray
-    thrust_clipped: BoolArray
-    lateral_tilt_limited: BoolArray
-    finite: Array
-    """False where a non-finite value was replaced by the safe command (level, hover thrust)."""
-
-
-@dataclass
-class ControllerCounters:
-    """Running totals (summed over the batch)."""
-
-    ticks: int = 0
-    tilt_limited: int = 0
-    thrust_saturated: int = 0
-    thrust_clipped: int = 0
-    lateral_tilt_limited: int = 0
-    non_finite: int = 0
-
-    def as_dict(self) -> dict[str, int]:
-        return dict(self.__dict__)
-
-
-@dataclass
-class ControllerState:
-    """The controller's memory: the wind estimate ``d_hat``, the low-passed vertical specific
-    force ``u + g`` the lateral law divides by, and the last tick's time."""
-
-    wind_estimate_ned_m_s2: Array
-    specific_force_m_s2: Array | float = GRAVITY_M_S2
-    t_prev_s: Array | None = None
-    counters: ControllerCounters = field(default_factory=ControllerCounters)
+__all__ = ["Command", "ControllerCounters", "ControllerState", "LandingController", "Measurement",
+           "Reference"]
 
 
 class LandingController:
@@ -157,6 +71,9 @@ class LandingController:
         self.thrust_max_n = min(vehicle.max_thrust_n, self.mass_kg * GRAVITY_M_S2 / thrust_map.hover_thrust)
         self.monitor = EllipsoidMonitor.from_gains(gains, sigma=profile.attraction_sigma)
         self.batch_shape = tuple(batch_shape)
+        # for the batch-shape-() path in floats (companion.control.single)
+        self._max_tilt_tan = float(self.lateral_gains.max_tilt_tan)
+        self._wind_limit = float(GRAVITY_M_S2 * np.tan(self.lateral_gains.max_tilt_rad))
         self.state = ControllerState(np.zeros(self.batch_shape + (2,)), np.full(self.batch_shape, GRAVITY_M_S2)[()])
 
     # -- state --------------------------------------------------------------------------------
@@ -184,8 +101,17 @@ class LandingController:
 
     # -- the tick ------------------------------------------------------------------------------
 
+    single_path = True
+    """Batch shape ``()`` through :func:`companion.control.single.update_one` (plain floats, the
+    same operations; False: this numpy code, the reference, which the tests compare it with)."""
+
     def update(self, t_s: ArrayLike, meas: Measurement, ref: Reference) -> Command:
         """One control tick at telemetry time ``t_s`` (s). Advances the wind estimate."""
+        if (self.single_path and not self.batch_shape and np.ndim(meas.pos_ned_m) == 1 and np.ndim(self.k) == 1
+                and np.ndim(ref.height_m) == 0):
+            cmd = single.update_one(self, t_s, meas, ref)
+            if cmd is not None:
+                return cmd
         st = self.state
         t = arr(t_s)
         if st.t_prev_s is None:
