@@ -1,10 +1,11 @@
 """What the daemon records: the run's identity in ``run.json`` at the start, a row of
 ``ticks.csv`` per tick, and the periodic health report.
 
-Health (``docs/safety.md``): every rejected input is counted
+Health (``docs/safety.md``): every bad input is counted
 (:meth:`companion.link.CompanionLink.rejections`) and reported every ``health_period_s``
 (NAMED_VALUE_INT ``rx_bad``, a STATUSTEXT and a log line when it grew, and ``run.json``
-rewritten, so that a crash leaves the counters).
+rewritten, so that a crash leaves the counters); ignored input (traffic not for the companion,
+:meth:`companion.link.CompanionLink.ignored_input`) only in ``run.json`` as ``rx_ignored``.
 """
 
 from __future__ import annotations
@@ -158,7 +159,7 @@ def record_outcome(d: OutcomeHost) -> None:
         autopilot=d.thrust_map.kind.value, hover_thrust=d.thrust_map.hover_thrust,
         hover_source=d.thrust_map.hover_source, controller=d.controller.counters.as_dict(),
         link=d.link.health(), attraction_time_s=d.attraction_s, rx_bad=d.link.rx_bad(),
-        rejections=d.link.rejections(), link_losses=d.link_losses, resumes=d.resumes,
+        rejections=d.link.rejections(), rx_ignored=d.link.ignored_input(), link_losses=d.link_losses, resumes=d.resumes,
         setpoint_timeout=d.setpoint_timeout, offboard_loss=d.offboard_loss,
         health_reports=d.health_reports)
 
@@ -183,9 +184,11 @@ class HealthReport:
         return True
 
     def send(self, link: CompanionLink, logs: RunLogs | None, state: dict[str, Any]) -> None:
-        """NAMED_VALUE_INT ``rx_bad`` (the total of rejected input), and when it grew a STATUSTEXT
+        """NAMED_VALUE_INT ``rx_bad`` (the total of bad input), and when it grew a STATUSTEXT
         ``rx_bad +N: <kind> <count> ...`` and a log line with every kind; ``run.json`` is
-        rewritten with the counters (``health``: ``state``, then the link's)."""
+        rewritten with the counters (``health``: ``state``, then the link's). Ignored input
+        (``rx_ignored``: ids outside the dialect, other systems' traffic, ...) is only recorded
+        in ``run.json``: it is no reason to warn the autopilot."""
         rej = link.rejections()
         total = sum(rej.values())
         pos = link.position
@@ -199,6 +202,7 @@ class HealthReport:
             log.warning("health: rx_bad %d (+%d since the last report): %s", total, sum(new.values()),
                         ", ".join(f"{k} {v}" for k, v in sorted(rej.items())))
         if logs is not None:
-            logs.record_run(health={**state, "rx_bad": total, "rejections": rej, "link": link.health()})
+            logs.record_run(health={**state, "rx_bad": total, "rejections": rej,
+                                    "rx_ignored": link.ignored_input(), "link": link.health()})
             if logs.tlog is not None:
                 logs.tlog.flush()

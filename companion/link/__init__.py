@@ -18,7 +18,8 @@ Rooms, each importing only rooms listed above it:
   :meth:`CompanionLink.service`, so the control loop keeps answering telemetry.
 * :mod:`~companion.link.receive`: the hot path: drain, validate, dispatch by source, keep the
   latest valid samples and their ages; :class:`LinkEvent`.
-* :mod:`~companion.link.health`: rejected input by kind, ``rx_bad`` and every counter.
+* :mod:`~companion.link.health`: bad input by kind (``rx_bad``), ignored input by kind
+  (``rx_ignored``: traffic not for the companion, never bad) and every counter.
 * :mod:`~companion.link.core`: :class:`CompanionLink`, the companion's side: the state the
   three above share, the transports, the sends, :meth:`CompanionLink.service`, the waits.
 
@@ -73,7 +74,9 @@ from companion.link.transport import RX_BUDGET_FRAMES as RX_BUDGET_FRAMES
 from companion.link.transport import Transport as Transport
 from companion.link.transport import log as log
 from companion.link.validate import BAD_DATA_REASONS as BAD_DATA_REASONS
+from companion.link.validate import IGNORED_KINDS as IGNORED_KINDS
 from companion.link.validate import MAVLINK1_ACCEPTED_IDS as MAVLINK1_ACCEPTED_IDS
+from companion.link.validate import MAX_ASSIGNED_MSG_ID as MAX_ASSIGNED_MSG_ID
 from companion.link.validate import MAX_POSITION_M as MAX_POSITION_M
 from companion.link.validate import MAX_RATE_RAD_S as MAX_RATE_RAD_S
 from companion.link.validate import MAX_SPEED_M_S as MAX_SPEED_M_S
@@ -83,6 +86,7 @@ from companion.link.validate import UNSIGNED_ACCEPTED_IDS as UNSIGNED_ACCEPTED_I
 from companion.link.validate import Rejected as Rejected
 from companion.link.validate import _finite as _finite
 from companion.link.validate import _max_abs as _max_abs
+from companion.link.validate import frame_msg_id as frame_msg_id
 from companion.link.validate import parse_attitude_quaternion as parse_attitude_quaternion
 from companion.link.validate import parse_heartbeat as parse_heartbeat
 from companion.link.validate import parse_local_position as parse_local_position

@@ -34,6 +34,7 @@ from companion.link.transactions import (
     TxState,
 )
 from companion.link.transport import Transport
+from companion.link.validate import IGNORED_KINDS
 
 
 class CompanionLink(ReceiveMixin, TransactionsMixin, HealthMixin):
@@ -61,8 +62,12 @@ class CompanionLink(ReceiveMixin, TransactionsMixin, HealthMixin):
         self.kind: AutopilotKind | None = self.cfg.forced_kind
         self.status_texts: list[tuple[int, str]] = []
         self.rejected: dict[str, int] = {}
-        self.counters: dict[str, int] = {"foreign": 0, "unknown_id": 0, "mavlink1": 0, "ticks_skipped": 0,
+        self.counters: dict[str, int] = {"mavlink1": 0, "unassigned_id": 0, "ticks_skipped": 0,
                                          "acks_unmatched": 0}
+        self.ignored: dict[str, int] = dict.fromkeys(IGNORED_KINDS, 0)
+        """Well-formed input not for the companion, by kind (``rx_ignored``): never bad input."""
+        self.unknown_ids: dict[int, int] = {}
+        """The ``unknown_id`` frames by message id."""
         self._commands: dict[int, CommandTransaction] = {}
         self._queued: dict[int, list[CommandTransaction]] = {}
         self._params: dict[str, ParamTransaction] = {}

@@ -2,8 +2,10 @@
 
 :class:`ReceiveMixin` is the part of :class:`companion.link.CompanionLink` on the hot path: a
 message from the autopilot (system and component of :class:`LinkConfig`) or the ship becomes a
-sample, a transaction's answer or a :class:`LinkEvent`; a rejected one is counted by kind; MAVLink
-1 frames, ids outside the dialect and other systems' messages are counted and ignored.
+sample, a transaction's answer or a :class:`LinkEvent`; a rejected one is counted by kind (bad
+input). Well-formed traffic that is not for the companion (ids outside the dialect, messages it
+does not use, other systems' and components' messages, acknowledgements addressed to others, its
+own echo) is counted as ignored (:data:`companion.link.validate.IGNORED_KINDS`), never as bad.
 """
 
 from __future__ import annotations
@@ -19,8 +21,10 @@ from companion.autopilot import MAV_AUTOPILOT_INVALID, AutopilotKind
 from companion.link.samples import AttitudeSample, DeckSample, HeartbeatInfo, PositionSample
 from companion.link.validate import (
     MAVLINK1_ACCEPTED_IDS,
+    MAX_ASSIGNED_MSG_ID,
     TIME_RESET_BACKWARDS_S,
     Rejected,
+    frame_msg_id,
     parse_attitude_quaternion,
     parse_heartbeat,
     parse_local_position,
@@ -52,6 +56,8 @@ class ReceiveMixin:
         clock: Callable[[], float]
         kind: AutopilotKind | None
         counters: dict[str, int]
+        ignored: dict[str, int]
+        unknown_ids: dict[int, int]
         position: PositionSample | None
         attitude: AttitudeSample | None
         deck: DeckSample | None
@@ -107,23 +113,23 @@ class ReceiveMixin:
         except Exception:  # noqa: BLE001
             self._reject("?", "malformed")
             return None
-        if mtype.startswith("UNKNOWN"):
-            # an id outside the dialect (pymavlink cannot check its CRC): counted, ignored
-            self.counters["unknown_id"] += 1
+        if mtype[:8] == "UNKNOWN_":
+            self._unknown_id(msg)
             return None
-        buf = getattr(msg, "_msgbuf", None)
-        if buf and buf[0] == 0xFE and msg.get_msgId() not in MAVLINK1_ACCEPTED_IDS:
-            self.counters["mavlink1"] += 1
-            if self.counters["mavlink1"] == 1:
-                log.warning("rejected a MAVLink 1 %s from system %s (counted from now on): the "
-                            "contract is MAVLink 2, set the autopilot's link to MAVLink 2", mtype, src_sys)
-            return None
+        buf: Any = getattr(msg, "_msgbuf", None)
+        v1 = bool(buf) and buf[0] == 0xFE and msg.get_msgId() not in MAVLINK1_ACCEPTED_IDS
         cfg = self.cfg
         try:
             if src_sys == cfg.vehicle_system_id and src_comp == cfg.autopilot_component_id:
+                if v1:
+                    self._mavlink1(mtype, src_sys)
+                    return None
                 self.last_autopilot_rx_s = now
                 return self._from_autopilot(mtype, msg, now)
             if src_sys == cfg.ship_system_id:
+                if v1:
+                    self._mavlink1(mtype, src_sys)
+                    return None
                 return self._from_ship(mtype, msg, now)
         except Rejected as r:
             self._reject(mtype, str(r))
@@ -132,9 +138,40 @@ class ReceiveMixin:
             self._reject(mtype, "malformed")
             return None
         if src_sys == cfg.vehicle_system_id and src_comp == cfg.companion_component_id:
-            return None  # our own echo (a loopback or a router)
-        self.counters["foreign"] += 1
+            self.ignored["own_echo"] += 1  # a loopback or a router
+            return None
+        self.ignored["foreign"] += 1  # another system's or component's traffic, forwarded
         return None
+
+    def _mavlink1(self, mtype: str, src_sys: int) -> None:
+        """A MAVLink 1 frame (other than HEARTBEAT) from the autopilot or the ship: bad input,
+        counted as ``mavlink1`` (its link is set to the wrong version: the companion loses data).
+        Another system's MAVLink 1 traffic is ``foreign``, ignored."""
+        self.counters["mavlink1"] += 1
+        if self.counters["mavlink1"] == 1:
+            log.warning("rejected a MAVLink 1 %s from system %s (counted from now on): the "
+                        "contract is MAVLink 2, set the autopilot's link to MAVLink 2", mtype, src_sys)
+
+    def _unknown_id(self, msg: Any) -> None:
+        """A frame whose id is outside the dialect: its CRC cannot be checked (CRC_EXTRA is per
+        message), so one with valid framing is ignored (``unknown_id``), counted by id; an id no
+        dialect assigns (above :data:`MAX_ASSIGNED_MSG_ID`) is garbage that parsed: bad."""
+        try:
+            msg_id = frame_msg_id(msg.get_msgbuf())
+        except Exception:  # noqa: BLE001 - not a pymavlink frame
+            self._reject(msg.get_type(), "malformed")
+            return
+        if msg_id > MAX_ASSIGNED_MSG_ID:
+            self.counters["unassigned_id"] += 1
+            if self.counters["unassigned_id"] == 1:
+                log.warning("rejected a frame with message id %d, which no dialect assigns: garbage that "
+                            "parsed (counted from now on)", msg_id)
+            return
+        self.ignored["unknown_id"] += 1
+        n = self.unknown_ids.get(msg_id, 0) + 1
+        self.unknown_ids[msg_id] = n
+        if n == 1:
+            log.info("ignoring message id %d (outside the dialect; counted as rx_ignored unknown_id)", msg_id)
 
     def _from_autopilot(self, mtype: str, msg: Any, now: float) -> LinkEvent | None:
         if mtype == "LOCAL_POSITION_NED":
@@ -171,6 +208,10 @@ class ReceiveMixin:
             self.landed_state_rx_s = now
             return None
         if mtype == "COMMAND_ACK":
+            ts, tc = msg.target_system, msg.target_component  # 0: not filled in (MAVLink 1 senders)
+            if (ts and ts != self.cfg.vehicle_system_id) or (tc and tc != self.cfg.companion_component_id):
+                self.ignored["not_for_us"] += 1  # the answer to another system's command
+                return None
             self._on_command_ack(msg)
             return None
         if mtype == "PARAM_VALUE":
@@ -183,6 +224,7 @@ class ReceiveMixin:
             del self.status_texts[:-100]
             log.info("autopilot: %s", text)
             return LinkEvent("statustext", (int(msg.severity), text))
+        self.ignored["unhandled"] += 1
         return None
 
     def _from_ship(self, mtype: str, msg: Any, now: float) -> LinkEvent | None:
@@ -196,6 +238,7 @@ class ReceiveMixin:
         if mtype == "HEARTBEAT":
             self.ship_heartbeat = parse_heartbeat(msg, now)
             return None
+        self.ignored["unhandled"] += 1
         return None
 
     # -- freshness -----------------------------------------------------------------------------

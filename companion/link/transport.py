@@ -17,7 +17,7 @@ from collections.abc import Callable, Collection
 from typing import Any
 
 from companion.errors import ConfigError, LinkError
-from companion.link.validate import BAD_DATA_REASONS
+from companion.link.validate import BAD_DATA_REASONS, frame_msg_id
 from companion.signing import PX4_UNSIGNED_ALLOWED, SigningMonitor, setup_signing
 
 log = logging.getLogger("companion.link")  # the package's one logger, as before the split
@@ -175,6 +175,9 @@ class Transport:
             if mtype == "BAD_DATA":
                 self._bad(self._bad_reason(msg))
                 continue
+            if self.signing is not None and mtype[:8] == "UNKNOWN_" and not self._unknown_signed_ok(msg):
+                self._bad("bad_signature")
+                continue
             self.counters["rx"] += 1
             if self.tlog is not None:
                 try:
@@ -183,6 +186,27 @@ class Transport:
                     pass
             out.append(msg)
         return out
+
+    def _unknown_signed_ok(self, msg: Any) -> bool:
+        """The signing rules for a frame whose id is outside the dialect, which pymavlink hands
+        over unchecked (it returns such a frame before its signature check): a signed one must
+        pass the check, an unsigned one the allow-list, as every other frame does."""
+        buf = msg.get_msgbuf()
+        mav = self.conn.mav
+        signing = mav.signing
+        msg_id = frame_msg_id(buf)
+        callback = signing.allow_unsigned_callback
+        if buf[0] == 0xFD and buf[2] & 0x01:
+            if mav.check_signature(buf, buf[5], buf[6]):
+                signing.goodsig_count += 1
+                return True
+            signing.badsig_count += 1
+        ok = bool(callback is not None and callback(mav, msg_id))
+        if ok:
+            signing.unsigned_count += 1
+        else:
+            signing.reject_count += 1
+        return ok
 
     def _bad(self, reason: str) -> None:
         self.counters["bad_data"] += 1

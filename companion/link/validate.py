@@ -31,6 +31,27 @@ BAD_DATA_REASONS = (("Bad prefix", "bad_prefix"), ("invalid MAVLink CRC", "bad_c
                     ("incompat_flags", "bad_flags"))
 """pymavlink's BAD_DATA reasons and the counter key of each (anything else: ``bad_other``)."""
 
+IGNORED_KINDS = ("unknown_id", "unhandled", "foreign", "not_for_us", "own_echo")
+"""Well-formed input that is not for the companion: counted as ``rx_ignored`` by kind, never as
+bad input (``rx_bad``) and never warned about (docs/mavlink.md, "Traffic the companion ignores"):
+
+* ``unknown_id``: a MAVLink 2 frame with valid framing whose id is outside the dialect (PX4's
+  8, 380, 410, 411, 436 ...). Its CRC cannot be checked (CRC_EXTRA is per message); on a signed
+  link its signature is (:meth:`companion.link.Transport.drain`), and a failure is bad.
+* ``unhandled``: a message of the dialect from the autopilot or the ship that the companion does
+  not use (ATTITUDE, SYS_STATUS, ...).
+* ``foreign``: any message from another system or another component (a ground station's
+  HEARTBEAT from system 255 that ArduPilot forwards, a camera's traffic), MAVLink 1 included.
+* ``not_for_us``: a COMMAND_ACK from the autopilot addressed to another system or component
+  (the answer to a ground station's command): never matched against the companion's commands.
+* ``own_echo``: the companion's own frames coming back (a loopback or a router)."""
+
+MAX_ASSIGNED_MSG_ID = 0xFFFF
+"""The largest message id any MAVLink dialect assigns (all.xml: storm32's 60000-60049 are the
+highest). MAVLink 2 ids are 24 bits; a frame with an id above this one is line noise or garbage
+that happened to parse (nothing can check it), so it is bad input (``unassigned_id``), not a
+message from a newer dialect."""
+
 # Plausibility limits of the validators.
 MAX_POSITION_M = 1.0e5
 MAX_SPEED_M_S = 150.0
@@ -102,6 +123,13 @@ def parse_odometry(msg: Any, now_wall_s: float, telemetry_s: float) -> DeckSampl
 def parse_heartbeat(msg: Any, now_wall_s: float) -> HeartbeatInfo:
     return HeartbeatInfo(int(msg.type), int(msg.autopilot), int(msg.base_mode), int(msg.custom_mode),
                          int(msg.system_status), now_wall_s)
+
+
+def frame_msg_id(buf: bytes | bytearray) -> int:
+    """The message id in the header of a raw MAVLink frame (2: 24 bits at bytes 7-9; 1: byte 5)."""
+    if buf[0] == 0xFD:
+        return int(buf[7] | (buf[8] << 8) | (buf[9] << 16))
+    return int(buf[5])
 
 
 def px4_allow_unsigned(mav: Any, msg_id: int) -> bool:

@@ -205,11 +205,14 @@ def test_every_kind_of_bad_frame_is_rejected_and_counted():
             link.poll(budget_s=0.05)
         assert link.position is None and link.attitude is None and link.heartbeat is None
         rej = link.rejections()
-        for key in ("truncated", "bad_crc", "unknown_id", "mavlink1", "foreign", "LOCAL_POSITION_NED:not_finite",
+        # the "unknown_id" kind of bad_frames has id 0xABCDE, which no dialect assigns: bad
+        for key in ("truncated", "bad_crc", "unassigned_id", "mavlink1", "LOCAL_POSITION_NED:not_finite",
                     "ATTITUDE_QUATERNION:bad_quaternion", "HEARTBEAT:not_an_autopilot"):
             assert rej.get(key, 0) > 0, (key, rej)
-        # every datagram is accounted for: rejected, or (random bytes) partly parsed and rejected
-        assert link.rx_bad() >= len(frames) * 8 // 9
+        # another system's telemetry is ignored, not bad
+        assert "foreign" not in rej and link.ignored_input()["foreign"] == len(frames) // 9
+        # every other datagram is accounted for: rejected, or (random bytes) partly parsed and rejected
+        assert link.rx_bad() >= len(frames) * 7 // 9
     finally:
         conn.close()
 
@@ -290,13 +293,14 @@ def _send(world: FakeWorld, sysid: int, compid: int, kind: str, args: tuple) -> 
 
 def _expected_rejections(sysid: int, compid: int, kind: str) -> int:
     """What the companion counts for one hostile message (docs/mavlink.md: the autopilot's
-    telemetry is validated, the ship's ODOMETRY is, anything from another system is foreign;
-    COMMAND_ACK / PARAM_VALUE are matched or ignored, other ship messages are not used)."""
+    telemetry is validated, the ship's ODOMETRY is; anything from another system or component
+    is foreign: ignored, not bad; COMMAND_ACK / PARAM_VALUE are matched or ignored, other ship
+    messages are not used)."""
     if (sysid, compid) == (1, 1):
         return int(kind in ("lpn", "att", "hb", "ess"))
     if sysid == 2:
         return int(kind == "odom")
-    return 1
+    return 0
 
 
 _SHARED: dict[str, tuple[Daemon, FakeWorld]] = {}
@@ -327,10 +331,12 @@ def test_hostile_fields_between_frames_never_break_the_landing_loop(msgs):
     d, world = _tracking_daemon()
     sent_before = len(world.sp_times)
     bad_before = d.link.rx_bad()
-    expected = 0
+    foreign_before = d.link.ignored["foreign"]
+    expected = foreign = 0
     for i, (sysid, compid, kind, args) in enumerate(msgs):
         if _send(world, sysid, compid, kind, args):
             expected += _expected_rejections(sysid, compid, kind)
+            foreign += int((sysid, compid) != (1, 1) and sysid != 2)
         if i % 3 == 0:
             run_lockstep(d, world, 0.02)
     run_lockstep(d, world, 0.1)
@@ -341,6 +347,7 @@ def test_hostile_fields_between_frames_never_break_the_landing_loop(msgs):
     assert abs(math.sqrt(sum(v * v for v in q)) - 1.0) < 1e-6 and 0.0 <= thrust <= 1.0
     _check_samples(d.link)
     assert d.link.rx_bad() == bad_before + expected  # each one rejected and counted, once
+    assert d.link.ignored["foreign"] == foreign_before + foreign  # the others ignored, counted
 
 
 # ------------------------------------------------------------------------------------------------
@@ -394,9 +401,10 @@ def test_flood_of_bad_input_keeps_the_tick_rate_and_is_reported(tmp_path):
     assert run["tick_errors"] == 0
     # every rejection counted by kind, and reported on the wire and in the log
     rej = run["rejections"]
-    for key in ("bad_crc", "truncated", "unknown_id", "mavlink1", "foreign", "LOCAL_POSITION_NED:not_finite",
+    for key in ("bad_crc", "truncated", "unassigned_id", "mavlink1", "LOCAL_POSITION_NED:not_finite",
                 "ATTITUDE_QUATERNION:bad_quaternion", "HEARTBEAT:not_an_autopilot"):
         assert rej.get(key, 0) > 0, (key, rej)
+    assert "foreign" not in rej and run["rx_ignored"]["foreign"] > 0  # ignored, not bad
     assert run["rx_bad"] >= 0.5 * sent
     assert rx_bad_values and max(rx_bad_values) >= 0.5 * sent
     assert any(t.startswith("rx_bad +") for t in texts), texts

@@ -249,8 +249,11 @@ def test_bad_packets_are_counted_never_raised():
     assert rej["ATTITUDE_QUATERNION:bad_quaternion"] == 1
     assert rej["ODOMETRY:bad_frame"] == 1 and rej["ODOMETRY:quality_zero"] == 1
     assert rej["EXTENDED_SYS_STATE:out_of_range"] == 1
-    assert link.counters["foreign"] == 1 and link.ap.counters["bad_data"] >= 1
-    assert link.counters["unknown_id"] == 1  # the garbage parsed as an id outside the dialect
+    # another system's telemetry is ignored, not bad input
+    assert link.ignored["foreign"] == 1 and link.ap.counters["bad_data"] >= 1
+    # the garbage parsed as a frame with an id no dialect assigns (0x6f6e20): bad, not ignored
+    assert link.counters["unassigned_id"] == 1 and link.ignored["unknown_id"] == 0
+    assert "foreign" not in link.rejections() and link.rejections()["unassigned_id"] == 1
     # good samples after the bad ones are taken; an older timestamp is rejected
     peer.mav.local_position_ned_send(200, 1, 2, -10, 0, 0, 0.5)
     peer.mav.local_position_ned_send(180, 1, 2, -10, 0, 0, 0.5)
