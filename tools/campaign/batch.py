@@ -1,0 +1,152 @@
+"""One batch, in this process: B landings as one :class:`sitl_bridge.world.World` (``batch=B``,
+1 kHz physics) flown by one controller (``batch_shape=(B,)``) through
+:class:`tools.campaign.sequencer.BatchLanding`, with no sockets in between.
+
+Every control tick (the profile's ``control_rate_hz``, 50 Hz) the controller sees
+``World.measured_vehicle()`` and ``World.measured_deck()`` (what the server sends as
+LOCAL_POSITION_NED / ATTITUDE_QUATERNION and the ship's ODOMETRY), its command goes through the
+persona's thrust mapping (:class:`tools.campaign.thrust.PersonaThrust`), and the world advances one
+control period holding that setpoint (the server's lockstep). The figures are
+:func:`tools.landing_metrics.compute_metrics` on the tick-rate truth
+(:class:`tools.campaign.history.TickHistory`), the same function ``ship-landing`` uses on a run
+directory.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from companion.constants import KNOT_M_S
+from companion.control.baseline import PIDGains, make_controller
+from companion.control.law import Measurement
+from companion.gainfile import GainSet, load_gain_file
+from companion.params import load_vehicle
+from companion.profile import load_profile
+from tools.campaign.history import TickHistory
+from tools.campaign.sequencer import BatchLanding
+from tools.campaign.spec import BatchTask, CampaignError, resolve_gain_file
+from tools.campaign.thrust import PersonaThrust
+from tools.landing_metrics import METRIC_KEYS, Bounds, ContactSummary, compute_metrics
+
+if TYPE_CHECKING:
+    from sitl_bridge.sea import SeaState
+
+PROGRESS_TICKS = 250
+"""Ticks between two progress reports of a batch."""
+
+
+def _sea_and_wind(sea: str, wind_kt: float | None) -> tuple[SeaState, float]:
+    from sitl_bridge.sea import paper_sea, sea_state
+
+    if sea == "paper":
+        s = paper_sea()
+        w = 15.4 if wind_kt is None else wind_kt * KNOT_M_S
+    else:
+        s = sea_state(int(sea))
+        w = s.wind_m_s if wind_kt is None else wind_kt * KNOT_M_S
+    return s, float(w)
+
+
+def run_batch(task: BatchTask, progress: Callable[[float], None] | None = None) -> dict[str, Any]:
+    """Fly one batch; returns ``{"rows": [dict per landing], "stats": {...}, "series": ... (optional)}``.
+
+    ``progress`` is called with the simulated landing-seconds done since its last call."""
+    from sitl_bridge.estimator_error import estimator_error_preset
+    from sitl_bridge.world import World, WorldConfig
+
+    wall0 = time.perf_counter()
+    vehicle = load_vehicle()
+    profile = load_profile()
+    gains: GainSet = load_gain_file(resolve_gain_file(task.gain_file, task.sea))
+    sea, wind_m_s = _sea_and_wind(task.sea, task.wind_kt)
+    b = int(task.batch)
+    est = task.persona if task.estimator_error == "persona" else task.estimator_error
+    world = World(WorldConfig(vehicle=vehicle, sea=sea, deck_mode=task.deck, wind_mean_m_s=wind_m_s,
+                              seed=task.world_seed, estimator_error=estimator_error_preset(est)), batch=b)
+    pt = PersonaThrust(task.persona, vehicle)
+    pid = PIDGains(**task.pid) if task.pid else None
+    ctrl = make_controller(task.controller, gains, vehicle, profile, pt.thrust_mapping(vehicle.mass_kg), (b,), pid=pid)
+    seq = BatchLanding(profile, vehicle, ctrl, b)
+
+    n_sub = int(round(world.config.physics_rate_hz / profile.control_rate_hz))
+    if abs(n_sub * profile.control_rate_hz - world.config.physics_rate_hz) > 1e-6:
+        raise CampaignError(f"control rate {profile.control_rate_hz} Hz does not divide the physics rate "
+                            f"{world.config.physics_rate_hz} Hz")
+    dt_tick = n_sub * world.dt_s
+    n_ticks = int(math.floor(task.horizon_s / dt_tick + 1e-9)) + 1
+    hist = TickHistory(n_ticks, b, task.keep_series)
+    pad_c = world.contact.pad_center_ne_m
+    t_prev: float | None = None
+    k = 0
+    ctrl_s = 0.0
+    seq_s = 0.0
+    for k in range(n_ticks):
+        t = world.time_s
+        mv, md = world.measured_vehicle(), world.measured_deck()
+        meas = Measurement(mv.pos_ned_m, mv.vel_ned_m_s, mv.q_ned_to_frd, md.pad_pos_ned_m, md.pad_vel_ned_m_s)
+        if t_prev is None:
+            seq.start(t, meas)
+            dt = 0.0
+        else:
+            dt = min(max(t - t_prev, 0.0), profile.max_tick_dt_s)
+        t_prev = t
+        c0 = time.perf_counter()
+        cm, live = seq.proc.measurement(meas, seq.deck_ok)
+        ref = seq.proc.reference(t, cm)
+        cmd = ctrl.update(t, cm, ref)
+        c1 = time.perf_counter()
+        seq.proc.update_invalid(np.asarray(cmd.finite, dtype=bool), dt)
+        seq.proc.update_deck_mean(t, meas.pad_pos_ned_m, seq.deck_ok)  # after the command, as the daemon
+        seq.proc.accumulate(t, dt, cm, cmd, live)
+        # the truth at this tick (the metrics' input)
+        hist.record(k, t, seq.codes, world.truth(), world.deck_truth(), ref, cmd, pad_c)
+        # the state machine, then the autopilot applies this tick's setpoint (lockstep)
+        seq.evaluate(t, meas, world.landed)
+        due = seq.disarm_due(t)
+        if due.any():
+            seq.armed &= ~due
+            world.set_armed(seq.armed)
+            seq.evaluate(t, meas, world.landed)
+        seq_s += time.perf_counter() - c1
+        ctrl_s += c1 - c0
+        if k == n_ticks - 1 or (not task.full_horizon and seq.finished):
+            break
+        world.step(pt.inner_setpoint(cmd, seq.armed), n_sub)
+        if progress is not None and k % PROGRESS_TICKS == PROGRESS_TICKS - 1:
+            progress(PROGRESS_TICKS * dt_tick * b)
+    n = k + 1
+    events = world.finish()
+    series = hist.series(n)
+    contacts = ContactSummary.from_events(events, b)
+    met = compute_metrics(series, contacts, Bounds.from_gains(gains, profile.attraction_sigma),
+                          final_phase=[ph.value for ph in seq.phase], wave_offs=seq.wave_offs)
+    wall = time.perf_counter() - wall0
+    rows = []
+    for i in range(b):
+        row: dict[str, Any] = {
+            "landing": task.first_landing + i, "seed": task.seed, "world_seed": task.world_seed,
+            "batch_index": task.batch_index, "member": i, "sea_state": task.sea,
+            "wind_kt": wind_m_s / KNOT_M_S, "persona": task.persona, "controller": task.controller,
+            "gain_file": task.gain_file, "deck": task.deck, "attempts": int(seq.attempts[i]),
+            "sim_time_s": float(series.time_s[-1]),
+        }
+        for key in METRIC_KEYS:
+            v = met[key][i]
+            row[key] = v.item() if hasattr(v, "item") else v
+        rows.append(row)
+    if progress is not None:
+        progress(((n - 1) % PROGRESS_TICKS) * dt_tick * b)
+    out: dict[str, Any] = {"rows": rows, "stats": {
+        "wall_s": wall, "controller_s": ctrl_s, "sequencer_s": seq_s, "ticks": n, "batch": b,
+        "simulated_s": float(series.time_s[-1]), "physics_steps": int(world.steps)}}
+    if task.keep_series:
+        out["series"] = {"time_s": series.time_s, "phase": series.phase, "e1_m": series.e1_m, "e2_m_s": series.e2_m_s,
+                         "pitch_rad": series.pitch_rad, "roll_rad": series.roll_rad, **hist.extra_series(n)}
+        out["events"] = [e.as_dict() for e in events]
+        out["transitions"] = seq.transitions
+    return out
