@@ -8,7 +8,6 @@ send it publishes NAMED_VALUE_FLOAT ``ell_V``, ``ell_e1``, ``ell_e2`` (every
 :data:`~companion.daemon_config.ELL_DECIMATION`-th tick), updates the timers, evaluates the state
 machine (:func:`companion.statemachine.transition`) and writes a row of ``ticks.csv``
 (:mod:`companion.daemon_record`).
-
 Between ticks the loop waits on the sockets (select, at most 50 ms), services the link and steps
 the current task (:mod:`companion.tasks`: setup, engage, disarm), a generator that yields to the
 loop, so nothing blocks the ticks; every wait has a deadline. A bad packet is rejected and counted
@@ -16,9 +15,8 @@ by :mod:`companion.link`; an exception inside a tick is logged and counted and t
 repeated. Faults (``docs/safety.md``): each iteration reads input for at most ``rx_budget_ms``;
 rejected input is reported every ``health_period_s``; an autopilot-link outage in flight enters
 LINK_LOST (:mod:`companion.tasks.linkloss`). Shutdown (:meth:`Daemon.request_stop`, from SIGINT /
-SIGTERM or the landing's end): if flying, the safe setpoint (level, hover thrust) and the hold mode
-(bounded wait for the ACK), then the outcome is recorded and every log closed.
-"""
+SIGTERM or the landing's end): if flying, the safe setpoint and the hold mode (bounded wait),
+then the outcome is recorded and every log closed."""
 from __future__ import annotations
 
 import logging
@@ -116,6 +114,7 @@ class Daemon:
         self._last_cmd: Command | None = None
         self._last_ref: Reference | None = None
         self._last_setpoint: tuple[list[float], list[float], float, int] | None = None
+        self._answered_tb: int | None = None  # the last frame answered (time_boot_ms)
         self.ticks = 0
         self.tick_errors = 0
         # the landing procedure (references, timers, phase-entry set-up): companion.procedure,
@@ -217,6 +216,9 @@ class Daemon:
         for ev in self.link.poll(self.profile.rx_budget_ms * 1e-3):
             if ev.kind == "position":
                 self._tick(ev.sample)
+                ticked = True
+            elif ev.kind == "repeat" and not self._frame_driven and self._answered_tb != ev.sample.time_boot_ms:
+                self._tick(ev.sample)  # a held world's frame again, not yet answered (wall clock)
                 ticked = True
             elif ev.kind == "heartbeat":
                 self._on_first_heartbeat()
@@ -371,6 +373,7 @@ class Daemon:
             return False
         q, r, thrust, mask = self._last_setpoint
         self.link.send_setpoint(pos.time_boot_ms, q, r, thrust, mask)
+        self._answered_tb = pos.time_boot_ms
         if self._frame_driven:
             self.link.defer_replies = True  # the world runs: answers act at frames from now on
         if self.phase is Phase.STREAM and self.stream_t0 is None:

@@ -43,8 +43,8 @@ class LinkEvent:
     """What :meth:`CompanionLink.poll` reports, in arrival order."""
 
     kind: str
-    """``position`` (a valid LOCAL_POSITION_NED: a control tick), ``heartbeat`` (the autopilot's
-    first one), ``statustext``."""
+    """``position`` (a valid LOCAL_POSITION_NED: a control tick), ``repeat`` (the same frame
+    again, with the kept sample), ``heartbeat`` (the autopilot's first one), ``statustext``."""
     sample: Any = None
 
 
@@ -178,7 +178,10 @@ class ReceiveMixin:
             s = parse_local_position(msg, now)
             if self.position is not None:
                 dt_ms = s.time_boot_ms - self.position.time_boot_ms
-                if dt_ms <= 0 and -dt_ms < TIME_RESET_BACKWARDS_S * 1e3:
+                if dt_ms == 0:  # the same frame again (a held lockstep world, a router): not bad
+                    self.ignored["repeat"] += 1
+                    return LinkEvent("repeat", self.position)
+                if dt_ms < 0 and -dt_ms < TIME_RESET_BACKWARDS_S * 1e3:
                     raise Rejected("stale_time")
             self.position = s
             self._telemetry_s = s.time_s

@@ -31,13 +31,17 @@ BAD_DATA_REASONS = (("Bad prefix", "bad_prefix"), ("invalid MAVLink CRC", "bad_c
                     ("incompat_flags", "bad_flags"))
 """pymavlink's BAD_DATA reasons and the counter key of each (anything else: ``bad_other``)."""
 
-IGNORED_KINDS = ("unknown_id", "unhandled", "foreign", "not_for_us", "own_echo")
+IGNORED_KINDS = ("unknown_id", "unhandled", "foreign", "not_for_us", "own_echo", "repeat")
 """Well-formed input that is not for the companion: counted as ``rx_ignored`` by kind, never as
 bad input (``rx_bad``) and never warned about (docs/mavlink.md, "Traffic the companion ignores"):
 
 * ``unknown_id``: a MAVLink 2 frame with valid framing whose id is outside the dialect (PX4's
   8, 380, 410, 411, 436 ...). Its CRC cannot be checked (CRC_EXTRA is per message); on a signed
   link its signature is (:meth:`companion.link.Transport.drain`), and a failure is bad.
+* ``repeat``: a LOCAL_POSITION_NED with the same ``time_boot_ms`` as the last one: the same
+  frame again (a lockstep simulator re-sends its start instant while it holds the world; a router
+  may duplicate). It is not ticked on again (the daemon answers a frame once); one with an
+  earlier time is ``stale_time``, bad.
 * ``unhandled``: a message of the dialect from the autopilot or the ship that the companion does
   not use (ATTITUDE, SYS_STATUS, ...).
 * ``foreign``: any message from another system or another component (a ground station's

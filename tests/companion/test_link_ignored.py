@@ -233,3 +233,20 @@ def test_a_landing_with_the_real_stacks_traffic_warns_only_about_bad_input(tmp_p
         assert warned == ["rx_bad +1: LOCAL_POSITION_NED:not_finite 1"]
     else:
         assert run["rx_bad"] == 0 and run["rejections"] == {} and warned == []
+
+
+def test_the_same_frame_again_is_a_repeat_not_bad_and_an_older_one_is_stale():
+    """A lockstep simulator re-sends its start instant while it holds the world (and a router may
+    duplicate): the same ``time_boot_ms`` again is ignored as ``repeat`` (a ``repeat`` event, no
+    new tick), an earlier one is ``stale_time``, bad."""
+    link, peer, _ = fake_link()
+    for tb in (0, 0, 0):
+        peer.mav.local_position_ned_send(tb, 1.0, 2.0, -10.0, 0.0, 0.0, 0.0)
+    kinds = [e.kind for e in link.poll()]
+    assert kinds == ["position", "repeat", "repeat"], kinds
+    assert link.rx_bad() == 0 and link.ignored["repeat"] == 2, (link.rejections(), link.ignored)
+    peer.mav.local_position_ned_send(40, 1.0, 2.0, -10.0, 0.0, 0.0, 0.0)
+    peer.mav.local_position_ned_send(20, 1.0, 2.0, -10.0, 0.0, 0.0, 0.0)  # older: reordered
+    kinds = [e.kind for e in link.poll()]
+    assert kinds == ["position"] and link.position.time_boot_ms == 40
+    assert link.rx_bad() == 1 and "LOCAL_POSITION_NED:stale_time" in link.rejections(), link.rejections()

@@ -28,7 +28,6 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 STATION = HERE / "gcs_station.py"
 STATUSTEXT_LEN = 50
-PRE_EXISTING = "LOCAL_POSITION_NED:stale_time"
 
 
 def _landing_with_gcs(tmp_path: Path, persona: str) -> tuple[dict, dict, subprocess.CompletedProcess[str]]:
@@ -82,10 +81,9 @@ def test_ground_station_sees_the_autopilot_and_the_companions_messages(tmp_path,
     # what the ground station sends reaches the companion only as ArduPilot routes it
     ignored = run.get("rx_ignored") or {}
     rejections = run.get("rejections") or {}
-    # LOCAL_POSITION_NED:stale_time: lockstep's hold at t = 0 re-sends the t = 0 frame, which the
-    # companion rejects as not newer (the same without --gcs-url): not input from the GCS link
-    other = {k: v for k, v in rejections.items() if k != PRE_EXISTING}
-    assert not other and run["rx_bad"] == sum(rejections.values()), context
+    # lockstep's hold at t = 0 re-sends the t = 0 frame: the companion ignores it as a repeat
+    assert run["rx_bad"] == 0 and not rejections, context
+    assert not [x for x in texts if "rx_bad" in x], context  # no bad-input warning reached the GCS
     if persona == "ardupilot":  # the ground station's HEARTBEAT, sysid 255, forwarded
         assert ignored.get("foreign", 0) >= 5, context
     else:
