@@ -31,7 +31,7 @@ from tools.campaign.history import TickHistory
 from tools.campaign.sequencer import BatchLanding
 from tools.campaign.spec import BatchTask, CampaignError, resolve_gain_file
 from tools.campaign.thrust import PersonaThrust
-from tools.landing_metrics import METRIC_KEYS, Bounds, ContactSummary, compute_metrics
+from tools.landing_metrics import METRIC_KEYS, TRACK, Bounds, ContactSummary, compute_metrics
 
 if TYPE_CHECKING:
     from sitl_bridge.sea import SeaState
@@ -134,6 +134,7 @@ def run_batch(task: BatchTask, progress: Callable[[float], None] | None = None) 
             "wind_kt": wind_m_s / KNOT_M_S, "persona": task.persona, "controller": task.controller,
             "gain_file": task.gain_file, "deck": task.deck, "attempts": int(seq.attempts[i]),
             "sim_time_s": float(series.time_s[-1]),
+            "track_mean_e1_m": _track_mean(series.e1_m[:, i], series.phase[:, i]),
         }
         for key in METRIC_KEYS:
             v = met[key][i]
@@ -150,3 +151,11 @@ def run_batch(task: BatchTask, progress: Callable[[float], None] | None = None) 
         out["events"] = [e.as_dict() for e in events]
         out["transitions"] = seq.transitions
     return out
+
+
+def _track_mean(e1_m: np.ndarray, phase: np.ndarray) -> float:
+    """The height offset the vehicle flew during the track: the mean of the TRUE heave error e1
+    over the TRACK ticks (NaN if none). With a biased estimate or a wrong hover thrust the
+    controller's own e1 can average zero while this does not."""
+    sel = phase == TRACK
+    return float(np.mean(e1_m[sel])) if sel.any() else float("nan")

@@ -16,7 +16,7 @@ from tools.landing_metrics import METRIC_KEYS
 
 CSV_COLUMNS: tuple[str, ...] = (
     "landing", "seed", "world_seed", "batch_index", "member", "sea_state", "wind_kt", "persona", "controller",
-    "gain_file", "deck", *METRIC_KEYS, "attempts", "sim_time_s",
+    "gain_file", "deck", *METRIC_KEYS, "attempts", "sim_time_s", "track_mean_e1_m",
 )
 TEXT_COLUMNS = ("sea_state", "persona", "controller", "gain_file", "deck", "final_phase")
 """Columns :func:`read_csv` keeps as text."""
