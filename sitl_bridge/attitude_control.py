@@ -226,6 +226,7 @@ class ScalarAttitudeController:
         self._ilim = tuple(jj * k for jj, k in zip(j, g.rate_integral_limit_rad_s2, strict=True))
         self._rmax = tuple(float(v) for v in g.rate_max_rad_s)
         self.cos_tilt_max = math.cos(math.radians(params.max_tilt_deg))
+        self._axis_consts = self._k2 + self._rmax + self._jkr + self._jki_dt + self._ilim
         self.integral_n_m = [0.0, 0.0, 0.0]
         self._e = tuple(tuple(float(v) for v in row) for row in np.eye(4))
         self._ff: tuple[float, ...] = (0.0, 0.0, 0.0)
@@ -255,30 +256,31 @@ class ScalarAttitudeController:
 
     def moments(self, q0: float, q1: float, q2: float, q3: float, w0: float, w1: float, w2: float,
                 freeze: bool = False) -> tuple[float, float, float]:
-        """Moments (N m, FRD) for the attitude and body rates; advances the integral."""
-        e = self._e
-        s = 0.0
-        v = [0.0, 0.0, 0.0]
-        for i in range(4):
-            row = e[i]
-            qi = ((row[0] * q0 + row[1] * q1) + row[2] * q2) + row[3] * q3
-            if i == 0:
-                s = 1.0 if qi > 0.0 else (-1.0 if qi < 0.0 else 0.0)
-            else:
-                v[i - 1] = qi
-        k2, ff, rmax, jkr, jki, lim, ig = self._k2, self._ff, self._rmax, self._jkr, self._jki_dt, self._ilim, self.integral_n_m
-        out = [0.0, 0.0, 0.0]
-        w = (w0, w1, w2)
-        for a in range(3):
-            r = s * k2[a] * v[a] + ff[a]
-            if r > rmax[a]:
-                r = rmax[a]
-            elif r < -rmax[a]:
-                r = -rmax[a]
-            err = r - w[a]
-            if not freeze:
-                i_new = ig[a] + err * jki[a]
-                ig[a] = lim[a] if i_new > lim[a] else (-lim[a] if i_new < -lim[a] else i_new)
-            out[a] = err * jkr[a] + ig[a]
-        return out[0], out[1], out[2]
+        """Moments (N m, FRD) for the attitude and body rates; advances the integral.
+
+        Written out per axis (the same operations, in the same order, as a loop over the axes:
+        ``tests/sitl_bridge/test_attitude_fast.py`` holds it bit-equal to that loop)."""
+        (e00, e01, e02, e03), (e10, e11, e12, e13), (e20, e21, e22, e23), (e30, e31, e32, e33) = self._e
+        f0, f1, f2 = self._ff
+        k0, k1, k2, m0, m1, m2, p0, p1, p2, i0, i1, i2, l0, l1, l2 = self._axis_consts
+        qs = ((e00 * q0 + e01 * q1) + e02 * q2) + e03 * q3
+        s = 1.0 if qs > 0.0 else (-1.0 if qs < 0.0 else 0.0)
+        ig = self.integral_n_m
+        r = s * k0 * (((e10 * q0 + e11 * q1) + e12 * q2) + e13 * q3) + f0
+        r = m0 if r > m0 else (-m0 if r < -m0 else r)
+        err0 = r - w0
+        r = s * k1 * (((e20 * q0 + e21 * q1) + e22 * q2) + e23 * q3) + f1
+        r = m1 if r > m1 else (-m1 if r < -m1 else r)
+        err1 = r - w1
+        r = s * k2 * (((e30 * q0 + e31 * q1) + e32 * q2) + e33 * q3) + f2
+        r = m2 if r > m2 else (-m2 if r < -m2 else r)
+        err2 = r - w2
+        if not freeze:
+            i_new = ig[0] + err0 * i0
+            ig[0] = l0 if i_new > l0 else (-l0 if i_new < -l0 else i_new)
+            i_new = ig[1] + err1 * i1
+            ig[1] = l1 if i_new > l1 else (-l1 if i_new < -l1 else i_new)
+            i_new = ig[2] + err2 * i2
+            ig[2] = l2 if i_new > l2 else (-l2 if i_new < -l2 else i_new)
+        return err0 * p0 + ig[0], err1 * p1 + ig[1], err2 * p2 + ig[2]
 

@@ -213,6 +213,21 @@ class PadContact(GearContact):
             self.in_sea |= new
         return new
 
+    def check_sea_scalar(self, time_s: float, pos_ned_m: tuple[float, float, float], vz_m_s: float,
+                         sea_z_ned_m: float) -> bool:
+        """:meth:`check_sea` for a batch of one on Python floats (the same arithmetic): True when
+        member 0 fell in at this call."""
+        if self.in_sea[0]:
+            return False
+        n, e, d = pos_ned_m
+        c = self.pad_center_ne_m
+        dn, de = n - float(c[0, 0]), e - float(c[0, 1])
+        if not (dn * dn + de * de > self.params.pad_radius_m**2 and d > sea_z_ned_m):
+            return False
+        self._events.append(ContactEvent(float(time_s), "sea", 0, vz_m_s, self.vehicle.mass_kg * abs(vz_m_s)))
+        self.in_sea[0] = True
+        return True
+
     def flush(self, time_s: float) -> None:
         """Close every open impact now (end of a run)."""
         if self.impact_open.any():
@@ -233,3 +248,11 @@ class PadContact(GearContact):
         t = horizon_s
         lowest = pos_ned_m[:, 2] + self.reach_m + np.maximum(vel_ned_m_s[:, 2], 0.0) * t + 1.5 * GRAVITY_M_S2 * t * t
         return bool(np.any(lowest >= pad_z_min_ned_m - 0.01))
+
+    def may_touch_scalar(self, z_ned_m: float, vz_m_s: float, pad_z_min_ned_m: float, horizon_s: float) -> bool:
+        """:meth:`may_touch` for a batch of one on Python floats (the same arithmetic)."""
+        if self.in_contact[0] or self.impact_open[0]:
+            return True
+        t = horizon_s
+        lowest = z_ned_m + self.reach_m + (0.0 if vz_m_s < 0.0 else vz_m_s) * t + 1.5 * GRAVITY_M_S2 * t * t
+        return lowest >= pad_z_min_ned_m - 0.01

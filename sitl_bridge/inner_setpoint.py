@@ -48,6 +48,15 @@ class InnerSetpoint:
              angle_boost: ArrayLike = False) -> InnerSetpoint:
         """Broadcast the given values to a batch of ``batch`` (copies; validated)."""
         b = int(batch)
+        if b == 1:  # one vehicle: the values as given, reshaped (the same arrays as broadcast)
+            q = np.array(q_sp_ned_to_frd, float)
+            w = np.array(body_rate_ff_frd_rad_s, float)
+            t = np.array(thrust_n, float)
+            a = np.array(angle_boost, bool)
+            if q.shape == (4,) and w.shape == (3,) and t.shape == () and a.shape == ():
+                sp = cls(q.reshape(1, 4), w.reshape(1, 3), t.reshape(1), a.reshape(1))
+                sp.validate(1)
+                return sp
         sp = cls(
             np.array(np.broadcast_to(np.asarray(q_sp_ned_to_frd, float), (b, 4))),
             np.array(np.broadcast_to(np.asarray(body_rate_ff_frd_rad_s, float), (b, 3))),
@@ -81,6 +90,12 @@ class InnerSetpoint:
             for name, _ in shapes[:3]:
                 if not np.all(np.isfinite(getattr(self, name))):
                     raise FlightControlError(f"InnerSetpoint.{name} has non-finite values: expected finite numbers")
+        if batch == 1:  # one vehicle on floats; numpy's check only near the threshold
+            q0, q1, q2, q3 = q[0].tolist()
+            d = abs(math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3) - 1.0)
+            if abs(d - 1e-3) > 1e-9 and float(self.thrust_n[0]) >= 0.0:
+                if d < 1e-3:
+                    return
         n = np.sqrt(np.einsum("ij,ij->i", q, q))
         if np.any(np.abs(n - 1.0) > 1e-3):
             raise FlightControlError(f"InnerSetpoint.q_sp_ned_to_frd has norm {n.min():.6g}..{n.max():.6g}: expected unit quaternions (within 1e-3)")

@@ -16,6 +16,7 @@ on the sequence of calls, not on other users of the parent generator.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -26,6 +27,10 @@ __all__ = ["NoiseModelError", "SensorNoise", "PAPER_NOISE_BOUND"]
 
 PAPER_NOISE_BOUND: tuple[float, float] = (0.141, 0.141)
 """E = diag(0.141, 0.141): bounds on the relative-height (m) and vertical-speed (m/s) noise."""
+
+
+PAIR_BLOCK = 64
+"""Pairs of (planar, vertical) draws :meth:`SensorNoise.sample_pair` draws ahead at a time."""
 
 
 class NoiseModelError(ShipLandingError, ValueError):
@@ -111,6 +116,51 @@ class SensorNoise:
         for arr in (self.bound, self.sigma, self.planar_sigma, self.planar_bound):
             arr.setflags(write=False)
         self._rng = rng.spawn(1)[0]
+        # the one-draw path: shapes and negated bounds built once; np.minimum(np.maximum(...))
+        # is np.clip's arithmetic for finite draws without its Python-level dispatch
+        self._one_shape = {k: self._shape(None, k) for k in (2, 4)}
+        self._neg_bound = -self.bound
+        self._neg_planar_bound = -self.planar_bound
+        self._pair_blocks: tuple[np.ndarray, np.ndarray] | None = None  # sample_pair's draws ahead
+        self._pair_i = 0
+        self._pair_state: Mapping[str, Any] = {}
+
+    def sample_pair(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(sample_planar(), sample_vertical())``: the same values, from the same stream.
+
+        Drawn ahead in blocks of :data:`PAIR_BLOCK` pairs (one ``standard_normal`` call fills
+        them in the order the single draws would have taken, and the scaling and clipping are
+        elementwise); the arrays returned are read-only views. A single draw
+        (:meth:`sample_planar`, :meth:`sample_vertical`) while a block is open first rewinds the
+        generator to just after the pairs handed out, so any sequence of calls gives the values
+        it gives without the blocks."""
+        blocks = self._pair_blocks
+        if blocks is None or self._pair_i == PAIR_BLOCK:
+            self._pair_state = self._rng.bit_generator.state
+            p, v = self._one_shape[4], self._one_shape[2]
+            npl, nv = math.prod(p), math.prod(v)
+            z = self._rng.standard_normal((PAIR_BLOCK, npl + nv))
+            bp = np.clip(z[:, :npl].reshape((PAIR_BLOCK,) + p) * self.planar_sigma,
+                         -self.planar_bound, self.planar_bound)
+            bv = np.clip(z[:, npl:].reshape((PAIR_BLOCK,) + v) * self.sigma, -self.bound, self.bound)
+            bp.setflags(write=False)
+            bv.setflags(write=False)
+            blocks = self._pair_blocks = (bp, bv)
+            self._pair_i = 0
+        i = self._pair_i
+        self._pair_i = i + 1
+        return blocks[0][i], blocks[1][i]
+
+    def _close_pairs(self) -> None:
+        """Rewind the generator to just after the pairs handed out (before a single draw)."""
+        if self._pair_blocks is None:
+            return
+        used = self._pair_i
+        self._rng.bit_generator.state = self._pair_state
+        if used:
+            self._rng.standard_normal(used * (math.prod(self._one_shape[4]) + math.prod(self._one_shape[2])))
+        self._pair_blocks = None
+        self._pair_i = 0
 
     def _shape(self, n: Any, k: int) -> tuple[int, ...]:
         lead: tuple[int, ...] = ()
@@ -124,10 +174,20 @@ class SensorNoise:
 
     def sample_vertical(self, n: int | None = None) -> np.ndarray:
         """Noise on (relative height m, relative vertical speed m/s): clip(sigma xi, -E, E)."""
+        if self._pair_blocks is not None:
+            self._close_pairs()
+        if n is None:
+            x = self._rng.standard_normal(self._one_shape[2]) * self.sigma
+            return np.minimum(np.maximum(x, self._neg_bound), self.bound)
         x = self._rng.standard_normal(self._shape(n, 2)) * self.sigma
         return np.clip(x, -self.bound, self.bound)
 
     def sample_planar(self, n: int | None = None) -> np.ndarray:
         """Noise on (north m, east m, north velocity m/s, east velocity m/s), clipped."""
+        if self._pair_blocks is not None:
+            self._close_pairs()
+        if n is None:
+            x = self._rng.standard_normal(self._one_shape[4]) * self.planar_sigma
+            return np.minimum(np.maximum(x, self._neg_planar_bound), self.planar_bound)
         x = self._rng.standard_normal(self._shape(n, 4)) * self.planar_sigma
         return np.clip(x, -self.planar_bound, self.planar_bound)

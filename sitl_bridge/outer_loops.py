@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from companion.constants import GRAVITY_M_S2
-from companion.frames import ned_to_frd, quat_from_euler, quat_normalize
+from companion.frames import quat_from_euler, quat_normalize, rotation_frd_to_ned
 from companion.params import VehicleParams, param
 from sitl_bridge.inner_setpoint import FlightControlError, InnerSetpoint
 
@@ -83,11 +83,28 @@ def attitude_from_acceleration(accel_ned_m_s2: ArrayLike, yaw_rad: ArrayLike, pa
     f = np.concatenate([fxy * scale[:, None], fz[:, None]], axis=1)
     norm = np.linalg.norm(f, axis=1)
     b3 = -f / norm[:, None]
-    q_yaw = quat_from_euler(0.0 * yaw, 0.0 * yaw, yaw)
-    bh = ned_to_frd(q_yaw, b3)  # body z axis in the heading frame
+    # body z axis in the heading frame: ned_to_frd(quat_from_euler(0, 0, yaw), b3), the
+    # rotation of the heading cached (a hold keeps its heading)
+    bh = np.einsum("...ji,...j->...i", _heading_rotation(yaw), b3)
     roll = np.arctan2(-bh[:, 1], np.hypot(bh[:, 0], bh[:, 2]))
     pitch = np.arctan2(bh[:, 0], bh[:, 2])
     return quat_from_euler(roll, pitch, yaw), m * norm
+
+
+_HEADING_CACHE: dict[tuple[bytes, tuple[int, ...]], Array] = {}
+
+
+def _heading_rotation(yaw: Array) -> Array:
+    """``rotation_frd_to_ned(quat_from_euler(0 yaw, 0 yaw, yaw))`` (read-only; a few cached)."""
+    key = (yaw.tobytes(), yaw.shape)
+    r = _HEADING_CACHE.get(key)
+    if r is None:
+        if len(_HEADING_CACHE) >= 16:
+            _HEADING_CACHE.clear()
+        r = rotation_frd_to_ned(quat_from_euler(0.0 * yaw, 0.0 * yaw, yaw))
+        r.setflags(write=False)
+        _HEADING_CACHE[key] = r
+    return r
 
 
 class OuterLoops:
@@ -120,6 +137,11 @@ class OuterLoops:
 
     def _b3(self, v: ArrayLike, name: str) -> Array:
         a = np.asarray(v, dtype=float)
+        if self.batch == 1 and a.shape in ((1, 3), (3,)):
+            # one vehicle: the same values as the broadcast below, without its overhead
+            x, y, z = a.reshape(3).tolist()
+            if math.isfinite(x) and math.isfinite(y) and math.isfinite(z):
+                return a.reshape(1, 3)
         try:
             a = np.broadcast_to(a, (self.batch, 3))
         except ValueError:
@@ -153,6 +175,14 @@ class OuterLoops:
 
     def _limit_velocity(self, vel_sp: Array) -> Array:
         g = self.gains
+        if vel_sp.shape == (1, 3):  # one vehicle on floats: the same operations (norm of two
+            # components = sqrt(x x + y y), np.clip = min(max()) for finite values)
+            vx, vy, vz1 = vel_sp[0].tolist()
+            n1 = math.sqrt(vx * vx + vy * vy)
+            k = g.max_speed_xy_m_s / (n1 if n1 > 1e-12 else 1e-12) if n1 > g.max_speed_xy_m_s else 1.0
+            if math.isfinite(vz1):
+                vz1 = min(max(vz1, -g.max_speed_up_m_s), g.max_speed_down_m_s)
+                return np.array([[vx * k, vy * k, vz1]])
         vxy = vel_sp[:, 0:2]
         n = np.linalg.norm(vxy, axis=1)
         s = np.where(n > g.max_speed_xy_m_s, g.max_speed_xy_m_s / np.maximum(n, 1e-12), 1.0)

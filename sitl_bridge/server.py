@@ -113,6 +113,7 @@ class SitlServer:
         self._wall = wall
         self._links_given = links
         self.links: dict[str, Link] = {}
+        self._links_cache: list[Link] | None = None  # _unique_links()
         self.ap: MavSystem | None = None
         self.ship: MavSystem | None = None
         self.gcs = GcsLink(self, None, None)  # off until open() (ServerConfig.gcs_url)
@@ -245,10 +246,10 @@ class SitlServer:
                           for dec in self._inputs.decoders.values()]
 
     def _unique_links(self) -> list[Link]:
-        out: list[Link] = []
-        for link in self.links.values():
-            if all(link is not o for o in out):
-                out.append(link)
+        if self._opened and self._links_cache is not None:
+            return self._links_cache  # built once per opening (read-only for the callers)
+        out = self._links_cache = list({id(lk): lk for lk in self.links.values()}.values())
+        self._link_events = [e for e in (getattr(lk, "next_event_sim_s", None) for lk in out) if e]
         return out
 
     def close(self) -> None:
@@ -373,9 +374,9 @@ class SitlServer:
                 d = sysm.next_due_us()
                 if d is not None:
                     cands.append(d)
-        for link in self._unique_links():
-            ev = getattr(link, "next_event_sim_s", None)
-            t = ev() if ev is not None else None
+        self._unique_links()  # (re)builds self._link_events until open
+        for ev in self._link_events:
+            t = ev()
             if t is not None and math.isfinite(t):
                 cands.append(int(math.ceil(t * 1e6 - 1e-6)))
         dur = self.clock.config.duration_s

@@ -262,7 +262,11 @@ class World(StepKernels):
         pad_z, pad_v = self._pad_from_heave(heave, rate)
         wind_acc = self._forcing.wind_series(self._k, t0, n) / m  # (n, 3, B)
         x = self._stepper.x
-        active = self.contact.may_touch(x[0:3].T, x[3:6].T, pad_z.min(axis=0), n * self.dt_s)
+        if self.scalar:  # plain floats for one vehicle (the same arithmetic as may_touch)
+            active = self.contact.may_touch_scalar(float(x[2, 0]), float(x[5, 0]), float(pad_z.min()),
+                                                   n * self.dt_s)
+        else:
+            active = self.contact.may_touch(x[0:3].T, x[3:6].T, pad_z.min(axis=0), n * self.dt_s)
         if self.scalar:
             self._run_scalar(setpoint, n, t0, wind_acc, pad_z, pad_v, active)
         else:
@@ -276,20 +280,36 @@ class World(StepKernels):
     def _after_step(self) -> None:
         heave = self._deck_now[2]
         x = self._stepper.x
+        if self.scalar:  # plain floats for one vehicle (the same arithmetic as check_sea)
+            if self._frozen[0]:
+                self._after_step_frozen()
+            elif self.contact.check_sea_scalar(self.time_s, (float(x[0, 0]), float(x[1, 0]), float(x[2, 0])),
+                                               float(x[5, 0]), -float(heave[0])):
+                self._freeze(np.ones(1, dtype=bool))
+            self._events.extend(self.contact.events())
+            return
         xt = x.T
         new = self.contact.check_sea(self.time_s, xt[:, 0:3], xt[:, 3:6], -heave)
+        self._freeze(new)
+        self._events.extend(self.contact.events())
+
+    def _freeze(self, new: NDArray[np.bool_]) -> None:
+        """Members ``new`` fell into the sea: freeze them there, disarmed."""
+        xt = self._stepper.x.T
         if new.any():
             self._frozen |= new
             self._frozen_pos[new] = xt[new, 0:3]
             self._armed[new] = False
             log.info("members %s fell into the sea at t=%.3f s", np.flatnonzero(new).tolist(), self.time_s)
         if self._frozen.any():
-            fz = self._frozen
-            x[0:3, fz] = self._frozen_pos[fz].T
-            x[3:6, fz] = 0.0
-            x[10:17, fz] = 0.0
-            self._accel[fz] = 0.0
-        self._events.extend(self.contact.events())
+            self._after_step_frozen()
+
+    def _after_step_frozen(self) -> None:
+        x, fz = self._stepper.x, self._frozen
+        x[0:3, fz] = self._frozen_pos[fz].T
+        x[3:6, fz] = 0.0
+        x[10:17, fz] = 0.0
+        self._accel[fz] = 0.0
 
     # ------------------------------------------------------------------ outputs
     def truth(self) -> VehicleTruth:
@@ -314,8 +334,8 @@ class World(StepKernels):
 
     def _draw_noise(self) -> None:
         if self._noise_k != self._k:
-            self._noise_planar = self.noise.sample_planar()
-            self._noise_vertical = self.noise.sample_vertical()
+            # = sample_planar() then sample_vertical(), drawn ahead in blocks (read-only views)
+            self._noise_planar, self._noise_vertical = self.noise.sample_pair()
             self._noise_k = self._k
 
     @property
