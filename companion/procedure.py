@@ -1,7 +1,7 @@
 """The landing procedure's per-tick bookkeeping, link-free and batch-capable.
 
 One :class:`LandingProcedure` holds, for B landings at once (state of shape ``(B,)``; the
-``companion`` daemon runs B = 1, ``tools/campaign.py`` B = N), everything the landing needs
+``companion`` daemon runs B = 1, ``tools.campaign`` B = N), everything the landing needs
 between the controller (:class:`companion.control.law.LandingController`) and the state machine
 (:func:`companion.statemachine.transition`) that is not the MAVLink link:
 

@@ -1,4 +1,4 @@
-"""The in-process Monte Carlo campaign (tools/campaign.py): persona mapping, determinism, Dask."""
+"""The in-process Monte Carlo campaign (tools/campaign/): persona mapping, determinism, Dask."""
 
 from __future__ import annotations
 
