@@ -3,13 +3,14 @@
 * ``<dir>/companion.tlog``: every MAVLink frame sent and received, each preceded by its wall
   time as an 8-byte big-endian count of microseconds since the Unix epoch, the format pymavlink
   writes and reads (``mavlogdump.py companion.tlog``).
-* ``<dir>/ticks.csv``: one row per control tick (:data:`TICK_FIELDS`), written in whole rows
-  every 0.25 s, so that a crash leaves a readable file that lacks at most the last 0.25 s of ticks.
+* ``<dir>/ticks.csv``: one row per control tick (:data:`TICK_FIELDS`), flushed row by row so
+  that a crash leaves a readable file whose last row is the last tick computed (and a watcher,
+  such as the SIGKILL tests, sees each tick at once).
 * ``<dir>/run.json``: the run's identity (files with their SHA-256, autopilot, hover thrust,
   versions), the health counters every ``health_period_s``, then its outcome and counters;
   rewritten atomically (write a temporary file, then rename), so it is always whole JSON.
 
-A crash leaves readable files: ``ticks.csv`` is written in whole rows, ``companion.tlog`` written
+A crash leaves readable files: ``ticks.csv`` is flushed row by row, ``companion.tlog`` written
 in whole frames (:class:`TlogWriter`), ``run.json`` replaced atomically, ``companion.log``
 flushed per record by :mod:`logging`.
 
@@ -141,12 +142,12 @@ def _fmt(v: Any) -> str:
 
 
 class TickRecorder:
-    """``ticks.csv``: one row per tick, gathered in memory and written whole (one write and
-    flush) every ``flush_period_s`` of wall time: a crash leaves a file of whole rows that lacks
-    at most the last ``flush_period_s`` of ticks (a write syscall per tick was a tenth of the
-    companion's CPU)."""
+    """``ticks.csv``: one row per tick, each row written whole and flushed (the default,
+    ``flush_period_s`` 0: a crash leaves every computed tick, and a process watching the file sees
+    each tick at once); ``flush_period_s`` > 0 gathers the rows and writes them every that many
+    seconds of wall time instead (a crash then loses at most that much)."""
 
-    def __init__(self, path: str | Path, fields: tuple[str, ...] = TICK_FIELDS, flush_period_s: float = 0.25,
+    def __init__(self, path: str | Path, fields: tuple[str, ...] = TICK_FIELDS, flush_period_s: float = 0.0,
                  clock: Callable[[], float] = time.monotonic):
         self.path = Path(path)
         self.fields = fields
