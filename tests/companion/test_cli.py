@@ -100,6 +100,7 @@ def test_bad_signing_key(tmp_path, capsys):
     assert code == 2 and "signing key" in one_line(err)
 
 
+@pytest.mark.slow
 def test_dead_link_at_start_as_a_process(tmp_path):
     port = free_port()
     proc = subprocess.run([sys.executable, "-m", "companion", "--autopilot", f"udpin:127.0.0.1:{port}",

@@ -314,6 +314,7 @@ def test_signing_key_files(tmp_path):
         load_signing_key(tmp_path / "missing.key")
 
 
+@pytest.mark.slow
 def test_signing_hook_signs_and_a_wrong_key_rejects():
     port = free_port()
     comp = connect(f"udpin:127.0.0.1:{port}", 1, 191)

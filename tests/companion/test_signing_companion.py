@@ -87,6 +87,7 @@ def signed_link():
         conn.close()
 
 
+@pytest.mark.slow
 def test_right_key_accepted_and_everything_sent_is_signed(signed_link):
     link, monitor, wire = signed_link
     peer = encoder(1, 1, KEY, wire)
@@ -109,6 +110,7 @@ def test_right_key_accepted_and_everything_sent_is_signed(signed_link):
     assert link.ap.signing_counters()["signed_ok"] == 2
 
 
+@pytest.mark.slow
 def test_unsigned_wrong_key_and_replayed_frames_are_rejected_and_counted(signed_link):
     link, monitor, wire = signed_link
     unsigned = encoder(1, 1, None, wire)

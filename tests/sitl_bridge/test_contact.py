@@ -98,6 +98,7 @@ def test_weight_is_carried_by_four_feet_with_the_static_deflection():
     assert np.abs(m).max() < 1e-12
 
 
+@pytest.mark.slow
 def test_low_damping_gear_bounces():
     soft = ContactParams(damping_ratio=0.2, strike_speed_m_s=10.0)
     w = _drop(0.3, "numpy", contact=soft, seconds=2.0)

@@ -34,6 +34,7 @@ def test_may_touch_scalar_equals_may_touch():
     assert 0 < hits < 4000
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("center", [(0.0, 0.0), (1.5, -2.0)])
 def test_check_sea_scalar_equals_check_sea(center):
     rng = np.random.default_rng(4)
@@ -59,6 +60,7 @@ def test_check_sea_scalar_equals_check_sea(center):
     assert not r.in_sea[0]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("start_z", [-1.5, 3.0])  # above the calm sea off the pad; below it
 def test_scalar_world_falls_into_the_sea_like_the_numpy_world(start_z):
     calm = dict(sea=sea_state(0), wind_mean_m_s=0.0, wind_random_bound_m_s=1e-9)

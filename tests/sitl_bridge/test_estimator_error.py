@@ -57,6 +57,7 @@ def test_gauss_markov_variance_and_correlation_time_match_the_closed_form():
     assert dr[-1].std() == pytest.approx(p.height_drift_m_per_sqrt_s * math.sqrt(t), rel=0.05)
 
 
+@pytest.mark.slow
 def test_statistics_do_not_depend_on_the_step():
     p = PX4_ESTIMATOR_ERROR
     a, _ = _run(p, 8000, 0.02, 1500, seed=2)   # 30 s at 50 Hz
@@ -250,6 +251,7 @@ def test_record_keeps_truth_estimate_and_error(tmp_path):
     assert not set(ESTIMATOR_FIELDS) & set(load_record(tmp_path / "off")["arrays"])
 
 
+@pytest.mark.slow
 def test_cli_option_reaches_the_world():
     from sitl_bridge.cli import build_parser
 
