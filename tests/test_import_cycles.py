@@ -12,16 +12,10 @@ with the modules named.
 from __future__ import annotations
 
 import ast
-import warnings
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("companion", "sitl_bridge", "gains", "tools")
-
-# Known cycles in packages this change does not own, to be removed by their owners: each entry
-# is the sorted tuple of an SCC's modules. The lead empties this list; do not add to it.
-KNOWN_CYCLES: set[tuple[str, ...]] = set()
-
 
 def _module_name(path: Path) -> str:
     parts = list(path.relative_to(ROOT).with_suffix("").parts)
@@ -171,9 +165,4 @@ def test_the_check_finds_cycles_through_type_checking_and_function_imports(tmp_p
 def test_no_import_cycle() -> None:
     graph = import_graph()
     cycles = find_cycles(graph)
-    new = [c for c in cycles if c not in KNOWN_CYCLES]
-    assert not new, "import cycles:\n" + "\n".join(_describe(c, graph) for c in new)
-    stale = sorted(KNOWN_CYCLES - set(cycles))
-    if stale:  # not a failure: the owner fixed it first; the lead removes the entry
-        warnings.warn(f"allow-listed import cycles that are gone (remove them): {stale}",
-                      stacklevel=1)
+    assert not cycles, "import cycles:\n" + "\n".join(_describe(c, graph) for c in cycles)

@@ -35,6 +35,8 @@ import time
 
 import numpy as np
 
+from tools.bench_load import cpu_busy, load_since
+
 
 def bench_control(n_ticks: int) -> dict[str, float]:
     from companion import frames
@@ -303,23 +305,6 @@ def _rows(path: str) -> int:
         return 0
 
 
-def _cpu_busy() -> tuple[float, float] | None:
-    """(busy, total) jiffies of all CPUs from /proc/stat (Linux), to report the machine's load."""
-    try:
-        f = [float(x) for x in open("/proc/stat").readline().split()[1:]]
-    except (OSError, ValueError):
-        return None
-    idle = f[3] + (f[4] if len(f) > 4 else 0.0)
-    return sum(f) - idle, sum(f)
-
-
-def _load_since(start: tuple[float, float] | None) -> str:
-    end = _cpu_busy()
-    if start is None or end is None or end[1] <= start[1]:
-        return "machine load unknown"
-    return f"machine busy {100.0 * (end[0] - start[0]) / (end[1] - start[1]):.0f} % of {os.cpu_count()} CPUs meanwhile"
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--ticks", type=int, default=10000, help="control ticks timed [10000]")
@@ -333,15 +318,15 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.skip_control:
         args.ticks = 0
-    load0 = _cpu_busy()
+    load0 = cpu_busy()
     c = bench_control(args.ticks) if args.ticks > 0 else None
     if c is not None:
         print(f"control per tick (batch ()):  median {c['median_us']:7.1f} us   p99 {c['p99_us']:7.1f} us   "
-          f"(target median < 100 us; {_load_since(load0)})")
+          f"(target median < 100 us; {load_since(load0)})")
         print(f"control per call (batch 500): median {c['batch500_median_us']:7.1f} us "
               f"({c['batch500_median_us'] / 500:.2f} us per landing)")
     if not args.skip_latency:
-        load0 = _cpu_busy()
+        load0 = cpu_busy()
         runs: dict[str, list[dict[str, float]]] = {"echo": [], "companion": []}
         for _ in range(args.repeats):
             for target in ("echo", "companion"):
@@ -354,7 +339,7 @@ def main(argv: list[str] | None = None) -> int:
                for t, rs in runs.items()}
         e, cpn = med["echo"], med["companion"]
         print(f"loopback latency LOCAL_POSITION_NED -> SET_ATTITUDE_TARGET (medians of {args.repeats} runs of "
-              f"{args.latency_seconds:g} s at {args.rate:g} Hz; {_load_since(load0)}):")
+              f"{args.latency_seconds:g} s at {args.rate:g} Hz; {load_since(load0)}):")
         print(f"  bare pymavlink echo: median {e['median_us']:7.1f} us  p99 {e['p99_us']:7.1f} us  "
               f"CPU {e['cpu_pct']:.1f} % ({e['cpu_per_frame_us']:.0f} us per frame)  RSS {e['rss_mb']:.0f} MB")
         print(f"  companion:           median {cpn['median_us']:7.1f} us  p99 {cpn['p99_us']:7.1f} us  "
@@ -363,12 +348,12 @@ def main(argv: list[str] | None = None) -> int:
               f"median {cpn['median_us'] / e['median_us']:.2f}x (target <= 2)   "
               f"CPU per frame {cpn['cpu_per_frame_us'] / max(e['cpu_per_frame_us'], 1e-9):.1f}x")
     if args.landing_seconds > 0:
-        load0 = _cpu_busy()
+        load0 = cpu_busy()
         ls = [bench_landing(args.landing_seconds) for _ in range(max(1, min(args.repeats, 2)))]
         m = {k: float(np.median([r[k] for r in ls])) for k in ("cpu_pct", "rss_mb", "sim_cpu_pct", "tick_hz",
                                                                "cpu_per_tick_us")}
         print(f"real-time landing ({len(ls)} x {args.landing_seconds:g} s wall, sitl-bridge --clock realtime, "
-              f"logs on; {_load_since(load0)}):")
+              f"logs on; {load_since(load0)}):")
         each = ", ".join(f"{r['cpu_pct']:.1f}" for r in ls)
         print(f"  companion CPU {m['cpu_pct']:.1f} % of one core (runs {each})  RSS {m['rss_mb']:.0f} MB  "
               f"at {m['tick_hz']:.1f} ticks/s (sitl-bridge {m['sim_cpu_pct']:.0f} %)")

@@ -45,6 +45,7 @@ import numpy as np
 from companion.mav import mavlink2 as M
 from sitl_bridge.cli import build, build_parser
 from sitl_bridge.server import Link, UdpLink
+from tools.bench_load import cpu_busy, load_since
 
 LPN_ID = M.MAVLINK_MSG_ID_LOCAL_POSITION_NED
 
@@ -105,7 +106,7 @@ def bench_speed(sim_s: float, repeats: int, only: list[str] | None = None) -> di
     for name, (argv, link) in SPEED_CASES.items():
         if only and name not in only:
             continue
-        load0 = _cpu_busy()
+        load0 = cpu_busy()
         speeds, cpu_speeds = [], []
         for _ in range(repeats):
             links = {"autopilot": EchoLink()} if link == "echo" else None
@@ -125,25 +126,8 @@ def bench_speed(sim_s: float, repeats: int, only: list[str] | None = None) -> di
         print(f"{name:20s} real-time factor x{statistics.median(speeds):6.1f} by wall, "
               f"x{statistics.median(cpu_speeds):6.1f} by CPU time{target} "
               f"(runs wall: {', '.join(f'{s:.1f}' for s in speeds)}; "
-              f"CPU: {', '.join(f'{s:.1f}' for s in cpu_speeds)}; {_load(load0)})")
+              f"CPU: {', '.join(f'{s:.1f}' for s in cpu_speeds)}; {load_since(load0)})")
     return out
-
-
-def _cpu_busy() -> tuple[float, float] | None:
-    try:
-        f = [float(x) for x in open("/proc/stat").readline().split()[1:]]
-    except (OSError, ValueError):
-        return None
-    idle = f[3] + (f[4] if len(f) > 4 else 0.0)
-    return sum(f) - idle, sum(f)
-
-
-def _load(start: tuple[float, float] | None) -> str:
-    end = _cpu_busy()
-    if start is None or end is None or end[1] <= start[1]:
-        return "machine load unknown"
-    import os
-    return f"machine busy {100.0 * (end[0] - start[0]) / (end[1] - start[1]):.0f} % of {os.cpu_count()} CPUs"
 
 
 class StampLink(UdpLink):
