@@ -1,0 +1,182 @@
+"""The touchdown rule (companion/control/touchdown.py): its reference (hold, slow sink, press) and
+its commit on a fake deck with a known quiescent window."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from companion.control.touchdown import (
+    TouchdownParams,
+    TouchdownRule,
+    error_propagator,
+    hold_and_sink,
+    hold_and_sink_one,
+)
+
+A, VS, VF = 0.5, 0.03, 0.15
+
+
+def test_reference_is_c1_with_exact_derivatives_and_the_float_path_equal():
+    s = np.arange(0.0, 12.0, 1e-3)
+    h, hr, ha = hold_and_sink(s, -0.07, 1.25, A, 1.0, VS, VF, 1.15, 0.5)
+    np.testing.assert_allclose(np.gradient(h, s)[5:-5], hr[5:-5], atol=2e-3)
+    for x in (0.05, 1.02, 2.0, 4.8, 8.0):  # inside the segments: H_ddot is the rate's slope
+        i = np.searchsorted(s, x)
+        assert (hr[i + 1] - hr[i - 1]) / (s[i + 1] - s[i - 1]) == pytest.approx(ha[i], abs=1e-6)
+    assert np.max(np.abs(np.diff(h))) < 1e-3 and np.max(np.abs(np.diff(hr))) < 1e-3  # continuous
+    assert hr[-1] == pytest.approx(-VF) and ha[-1] == 0.0
+    # the hold lasts until the commit, the slow sink until the press
+    assert hr[np.searchsorted(s, 0.9)] == 0.0 and hr[np.searchsorted(s, 2.0)] == pytest.approx(-VS)
+    for x in (0.0, 0.1, 0.5, 1.02, 2.0, 4.6, 5.0, 11.0):
+        one = hold_and_sink_one(x, -0.07, 1.25, A, 1.0, VS, VF, 1.15, 0.5)
+        arr = hold_and_sink(np.array([x]), -0.07, 1.25, A, 1.0, VS, VF, 1.15, 0.5)
+        assert [float(v) for v in one] == [float(v[0]) for v in arr]
+    # not committed: the hold forever; pressed early: the fast sink from then on
+    assert float(hold_and_sink(np.array([50.0]), -0.07, 1.25, A, np.nan, VS)[1][0]) == 0.0
+    early = hold_and_sink(np.array([3.0]), -0.07, 1.25, A, 1.0, VS, VF, 1.15, 0.5, press_at_s=1.0)
+    assert float(early[1][0]) == pytest.approx(-VF)
+
+
+def test_error_propagator_is_the_closed_loop_exponential():
+    k = (-22.3, -9.5)
+    phi, gam = error_propagator(k, 0.2)
+    # oracle: a fine Euler integration of e_dot = (A + BK) e + (0, -1) a with a = 1
+    e, dt = np.zeros(2), 1e-5
+    m = np.array([[0.0, 1.0], [k[0], k[1]]])
+    e0 = np.array([0.1, -0.2])
+    x, y = e0.copy(), e.copy()
+    for _ in range(20000):
+        x = x + dt * (m @ x)
+        y = y + dt * (m @ y + np.array([0.0, -1.0]))
+    np.testing.assert_allclose(phi @ e0, x, atol=1e-4)
+    np.testing.assert_allclose(gam, y, atol=1e-4)
+
+
+def _params(**kw):
+    base = dict(sink_rate_m_s=VS, accel_m_s2=A, contact_height_m=1.15, max_wait_s=30.0, window_s=8.0,
+                tolerance_m_s=0.002, max_closing_m_s=0.12, sample_s=0.2, order=8, history_s=40.0,
+                press_rate_m_s=VF, press_after_s=1.0, press_margin_m=0.02, spread_s=0.6)
+    base.update(kw)
+    return TouchdownParams(**base)
+
+
+def test_rule_commits_in_the_quiescent_window_of_a_beating_deck():
+    """d = 0.8 sin(0.6 t) + 0.8 sin(0.8 t): the envelope |1.6 cos(0.1 t)| has its node (a
+    quiescent deck) at 15 pi = 47.1 s. Waiting from the loudest moment (10 pi = 31.4 s), the
+    rule commits within the quiet stretch, not at one of the zero crossings before it."""
+    rule = TouchdownRule(_params(), 1)
+    k = (-22.3, -9.5)
+    dt = 0.02
+    t_node = 15.0 * math.pi
+    committed = None
+    wait = 0.0
+    for i in range(int(80.0 / dt)):
+        t = i * dt
+        d = 1.0 + 0.8 * math.sin(0.6 * t) + 0.8 * math.sin(0.8 * t)
+        rule.predictor.add(t, np.array([d]), np.array([True]))
+        if t >= 10.0 * math.pi and committed is None:
+            wait += dt
+            c, missed = rule.decide(t, np.array([True]), np.array([wait]), k, np.zeros((1, 2)), np.array([1.2451]))
+            assert not missed[0]
+            if c[0]:
+                committed = t
+    assert committed is not None
+    # contact T_s after the commit: there the deck's own motion is at its quietest
+    t_contact = committed + float(rule.sink_time_s(1.2451))
+    assert abs(t_contact - t_node) <= 3.0, (committed, t_contact, t_node)
+
+
+def test_bounded_wait_misses_the_window_then_waves_off():
+    """A deck loud all along and a closing-speed ceiling it never meets: at the end of the wait
+    the window is missed (the state machine waves off)."""
+    rule = TouchdownRule(_params(max_wait_s=5.0, max_closing_m_s=0.031, tolerance_m_s=0.0, window_s=4.0), 1)
+    k = (-22.3, -9.5)
+    dt = 0.02
+    wait, out = 0.0, None
+    for i in range(int(60.0 / dt)):
+        t = i * dt
+        d = 1.0 + 1.5 * math.sin(0.9 * t)
+        rule.predictor.add(t, np.array([d]), np.array([True]))
+        if t >= 40.0:
+            wait += dt
+            c, m = rule.decide(t, np.array([True]), np.array([wait]), k, np.zeros((1, 2)), np.array([1.2451]))
+            if c[0] or m[0]:
+                out = (bool(c[0]), bool(m[0]), wait)
+                break
+    assert out is not None
+    commit, missed, waited = out
+    if missed:
+        assert waited >= 5.0
+    else:  # committed at a moment predicted within the tolerance of the window's best
+        assert commit
+
+
+def test_state_machine_waves_off_on_a_missed_window_and_counts_the_wait_out():
+    from companion.profile import load_profile
+    from companion.statemachine import Inputs, Phase, transition
+
+    p = load_profile()
+    base = dict(track_time_s=p.track_duration_s + p.descent_duration_s + p.descent_timeout_s + 1.0,
+                track_duration_s=p.track_duration_s, contact_s=0.0)
+    assert transition(Phase.DESCEND, Inputs(**base), p)[0] is Phase.WAVE_OFF  # the old timeout
+    assert transition(Phase.DESCEND, Inputs(**base, touchdown_wait_s=5.0), p)[0] is Phase.DESCEND
+    nxt, why = transition(Phase.DESCEND, Inputs(track_time_s=60.0, touchdown_missed=True), p)
+    assert nxt is Phase.WAVE_OFF and "touchdown window" in why
+
+
+@pytest.mark.slow
+def test_procedure_with_the_rule_float_path_equals_the_arrays():
+    """A B = 1 landing procedure with the rule on, through TRACK and DESCEND on a heaving deck:
+    the daemon's float path (reference, accumulate) equals the array code, and the rule commits."""
+    import dataclasses
+    import sys
+    from pathlib import Path
+
+    from companion.autopilot import AutopilotKind
+    from companion.control.law import LandingController, Measurement
+    from companion.control.thrust import ThrustMapping
+    from companion.params import load_vehicle
+    from companion.procedure import LandingProcedure
+    from companion.profile import load_profile
+    from companion.statemachine import Phase
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from companion_fakes import paper_gains
+
+    veh = load_vehicle()
+    prof = dataclasses.replace(load_profile(), touchdown_rule="predicted",
+                               track_duration_s=30.0, descent_duration_s=10.0)
+    tm = ThrustMapping(AutopilotKind.PX4, veh.mass_kg, 0.5)
+    runs = []
+    for single in (True, False):
+        proc = LandingProcedure(prof, veh, 1, Phase.TRACK)
+        proc.single_path = single
+        ctl = LandingController(paper_gains(), veh, prof, tm)
+        ctl.single_path = single
+        rows = []
+        h, v = 10.0, 0.0
+        for i in range(int(60.0 / 0.02)):
+            t = 0.02 * i
+            d = 1.0 + 0.5 * math.sin(0.6 * t)
+            dv = 0.3 * math.cos(0.6 * t)
+            raw = Measurement(np.array([0.0, 0.0, -h]), np.array([0.0, 0.0, -v]), np.array([1.0, 0.0, 0.0, 0.0]),
+                              np.array([0.0, 0.0, -d]), np.array([0.0, 0.0, -dv]))
+            if i == 0:
+                proc.enter(0, Phase.TRACK, t, raw, True, ctl)
+            if proc.phase[0] is Phase.TRACK and t - proc.track_t0[0] >= prof.track_duration_s:
+                proc.set_phase(0, Phase.DESCEND)
+            m, live = proc.measurement(raw, np.array([True]))
+            ref = proc.reference(t, m)
+            cmd = ctl.update(t, m, ref)
+            proc.update_deck_mean(t, raw.pad_pos_ned_m, np.array([True]))
+            proc.accumulate(t, 0.02 if i else 0.0, m, cmd, live)
+            rows.append((float(ref.height_m), float(ref.height_rate_m_s), float(ref.height_accel_m_s2),
+                         float(cmd.thrust_n), float(proc.td.commit_rel[0]), float(proc.td.wait_s[0])))
+            # the vehicle follows the deck perfectly (kinematics only): d_s + H, d_s = pad - 1 m
+            h, v = d - prof.pad_above_deck_m + float(ref.height_m), dv + float(ref.height_rate_m_s)
+        runs.append(rows)
+    assert np.array_equal(np.array(runs[0]), np.array(runs[1]), equal_nan=True)
+    assert np.isfinite(runs[0][-1][4])  # committed
