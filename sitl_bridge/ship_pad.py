@@ -1,0 +1,273 @@
+"""The pad on a moving, rolling, pitching ship: its pose and motion, and the gear's contact with it.
+
+Pose (:func:`pad_pose`). The ship's attitude is ``R = Rz(psi) Ry(theta) Rx(phi)`` (ship FRD to
+NED, Z-Y-X as :mod:`companion.frames`) with ``phi`` = roll, ``theta`` = pitch and
+``psi = psi_track + yaw``; its body rates follow from the Euler rates
+(``p = phi' - psi' sin theta``, ``q = theta' cos phi + psi' sin phi cos theta``,
+``r = -theta' sin phi + psi' cos phi cos theta``) and so does their derivative. The centre of
+motion is at ``P = (p_track + Rz(psi_track) (surge, sway), -z_G - heave)``; the pad at the lever
+arm ``l`` (ship FRD) from it::
+
+    P_pad = P + R l,   V_pad = P' + w x (R l),   A_pad = P'' + a x (R l) + w x (w x (R l))
+
+with ``w = R (p, q, r)`` and ``a = R (p, q, r)'`` in NED. ``tests/sitl_bridge/test_ship_pad.py``
+checks V_pad and A_pad against finite differences of P_pad.
+
+Contact (:class:`ShipContact`). The gear's force law (:class:`sitl_bridge.gear.GearContact`) is
+that of a level pad at rest; on the ship it is evaluated in the pad's frame: the vehicle's
+position, velocity, attitude and body rates relative to the pad (``R^T (x - P_pad)``,
+``R^T (v - V_pad - w x (x - P_pad))``, ``q_pad^-1 (x) q``, ``omega - R_b^T w``), so that each foot's
+penetration is its depth below the tilted pad plane and its sliding speed is relative to the
+deck point under it; the lowest foot touches first. The force comes back to NED as ``R F``; the
+moment is in the vehicle's body axes either way.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from companion.frames import quat_conjugate, quat_from_euler, quat_multiply, rotation_frd_to_ned
+from companion.params import VehicleParams
+from sitl_bridge.gear import ContactParams, GearContact
+from sitl_bridge.ship import ShipTrack
+
+__all__ = ["PadPose", "ShipContact", "pad_pose", "pad_pose_one"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class PadPose:
+    """The pad over K instants for B ships, component-major: vectors (K, 3, B), the rotation
+    ship-to-NED (K, 3, 3, B), the quaternion NED-to-deck (K, 4, B), scalars (K, B)."""
+
+    pos_ned_m: Array
+    vel_ned_m_s: Array
+    accel_ned_m_s2: Array
+    rot_deck_to_ned: Array
+    q_ned_to_deck: Array
+    omega_ned_rad_s: Array
+    omega_frd_rad_s: Array
+    euler_rad: Array
+    ship_pos_ned_m: Array
+    ship_vel_ned_m_s: Array
+    eta_m: Array
+
+    def top_z_ned_m(self, radius_m: float) -> Array:
+        """(K, B) the highest point of the pad disc (its NED z minimum)."""
+        r = self.rot_deck_to_ned
+        out: Array = self.pos_ned_m[:, 2] - radius_m * np.sqrt(r[:, 2, 0] ** 2 + r[:, 2, 1] ** 2)
+        return out
+
+
+def _cross(a: Array, b: Array) -> Array:
+    """a x b on axis 1 of (K, 3, B) arrays (or axis 0 of (3, B)), by components."""
+    if a.ndim == 3:
+        a0, a1, a2, b0, b1, b2 = a[:, 0], a[:, 1], a[:, 2], b[:, 0], b[:, 1], b[:, 2]
+        ax = 1
+    else:
+        a0, a1, a2, b0, b1, b2 = a[0], a[1], a[2], b[0], b[1], b[2]
+        ax = 0
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=ax)
+
+
+def pad_pose(track: ShipTrack, t_s: Array, motion: tuple[Array, Array, Array], lever_frd_m: Array,
+             z_g_m: float) -> PadPose:
+    """The pad's pose at times ``t_s`` (K,) from the wave motions (values, rates, accelerations,
+    each (K, 7, B): surge, sway, heave up, roll, pitch, yaw, eta) (module docstring)."""
+    val, der, dd = motion
+    pos2, vel2, acc2, psi0 = track.mean(t_s)
+    r_turn = track.turn_rate_rad_s
+    su, sw, hv, ph, th, yw = (val[:, i] for i in range(6))
+    sud, swd, hvd, phd, thd, ywd = (der[:, i] for i in range(6))
+    sudd, swdd, hvdd, phdd, thdd, ywdd = (dd[:, i] for i in range(6))
+    c0, s0 = np.cos(psi0)[:, None], np.sin(psi0)[:, None]
+    ps = psi0[:, None] + yw
+    psd, psdd = r_turn + ywd, ywdd
+    cf, sf, ct, st, cp, sp = np.cos(ph), np.sin(ph), np.cos(th), np.sin(th), np.cos(ps), np.sin(ps)
+    rot = np.empty(val.shape[:1] + (3, 3) + val.shape[2:])
+    rot[:, 0, 0] = cp * ct
+    rot[:, 0, 1] = cp * st * sf - sp * cf
+    rot[:, 0, 2] = cp * st * cf + sp * sf
+    rot[:, 1, 0] = sp * ct
+    rot[:, 1, 1] = sp * st * sf + cp * cf
+    rot[:, 1, 2] = sp * st * cf - cp * sf
+    rot[:, 2, 0] = -st
+    rot[:, 2, 1] = ct * sf
+    rot[:, 2, 2] = ct * cf
+    wb = np.stack([phd - psd * st, thd * cf + psd * sf * ct, -thd * sf + psd * cf * ct], axis=1)
+    wbd = np.stack([
+        phdd - psdd * st - psd * thd * ct,
+        thdd * cf - thd * phd * sf + psdd * sf * ct + psd * phd * cf * ct - psd * thd * sf * st,
+        -thdd * sf - thd * phd * cf + psdd * cf * ct - psd * phd * sf * ct - psd * thd * cf * st,
+    ], axis=1)
+    w_ned = np.einsum("kijb,kjb->kib", rot, wb)
+    a_ned = np.einsum("kijb,kjb->kib", rot, wbd)
+    # the centre of motion: mean track + surge/sway in the track's axes + heave
+    ix, iy = sud - r_turn * sw, swd + r_turn * su
+    jx = sudd - 2 * r_turn * swd - r_turn**2 * su
+    jy = swdd + 2 * r_turn * sud - r_turn**2 * sw
+    p = np.stack([pos2[:, 0:1] + c0 * su - s0 * sw, pos2[:, 1:2] + s0 * su + c0 * sw, -z_g_m - hv], axis=1)
+    v = np.stack([vel2[:, 0:1] + c0 * ix - s0 * iy, vel2[:, 1:2] + s0 * ix + c0 * iy, -hvd], axis=1)
+    a = np.stack([acc2[:, 0:1] + c0 * jx - s0 * jy, acc2[:, 1:2] + s0 * jx + c0 * jy, -hvdd], axis=1)
+    rho = np.einsum("kijb,j->kib", rot, np.asarray(lever_frd_m, dtype=float))
+    wxr = _cross(w_ned, rho)
+    q = quat_from_euler(ph, th, ps)  # (K, B, 4)
+    return PadPose(
+        pos_ned_m=p + rho, vel_ned_m_s=v + wxr,
+        accel_ned_m_s2=a + _cross(a_ned, rho) + _cross(w_ned, wxr),
+        rot_deck_to_ned=rot, q_ned_to_deck=np.ascontiguousarray(np.moveaxis(q, -1, 1)),
+        omega_ned_rad_s=w_ned, omega_frd_rad_s=wb, euler_rad=np.stack([ph, th, ps], axis=1),
+        ship_pos_ned_m=p, ship_vel_ned_m_s=v, eta_m=val[:, 6],
+    )
+
+
+class ShipContact:
+    """The gear's contact with the moving, tilted pad of B ships (module docstring)."""
+
+    def __init__(self, vehicle: VehicleParams, params: ContactParams, batch: int) -> None:
+        self.gear = GearContact(vehicle, params, batch, (0.0, 0.0))
+        self.batch = batch
+        self._pose: PadPose | None = None
+        self._xr = np.zeros((17, batch))
+        self._fd = np.zeros((3, batch))
+        self._zero_z = np.zeros(batch)
+        self._zero_v = np.zeros((3, batch))
+        self._rows: list[tuple[float, ...]] | None = None
+
+    def set_pose(self, pose: PadPose) -> None:
+        """The pad's pose at the physics steps of the chunk about to run (index k = 0..n)."""
+        self._pose = pose
+        self._rows = None
+        if self.batch == 1:  # the one-vehicle float path: each step's pose as one tuple of floats
+            k = pose.pos_ned_m.shape[0]
+            flat = np.concatenate([pose.pos_ned_m.reshape(k, 3), pose.vel_ned_m_s.reshape(k, 3),
+                                   pose.rot_deck_to_ned.reshape(k, 9), pose.q_ned_to_deck.reshape(k, 4),
+                                   pose.omega_ned_rad_s.reshape(k, 3)], axis=1)
+            self._rows = [tuple(r) for r in flat.tolist()]
+
+    def forces_cm(self, x: Array, k: int, force_out: Array, moment_out: Array
+                  ) -> tuple[NDArray[np.bool_], Array, Array]:
+        """Force (3, B) NED and moment (3, B) FRD of the pad at step k of the chunk on the
+        vehicles ``x`` (17, B); returns (touching, deepest penetration, closing speed (B,))."""
+        pose = self._pose
+        assert pose is not None, "set_pose before forces"
+        r = pose.rot_deck_to_ned[k]  # (3, 3, B)
+        d = x[0:3] - pose.pos_ned_m[k]
+        xr = self._xr
+        xr[0:3] = np.einsum("ijb,ib->jb", r, d)
+        vv = x[3:6] - pose.vel_ned_m_s[k] - _cross(pose.omega_ned_rad_s[k], d)
+        xr[3:6] = np.einsum("ijb,ib->jb", r, vv)
+        qv = x[6:10].T
+        xr[6:10] = quat_multiply(quat_conjugate(pose.q_ned_to_deck[k].T), qv).T
+        rb = rotation_frd_to_ned(qv)  # (B, 3, 3)
+        xr[10:13] = x[10:13] - np.einsum("bji,jb->ib", rb, pose.omega_ned_rad_s[k])
+        touching, pen = self.gear.forces_cm(xr, self._zero_z, self._zero_v, self._fd, moment_out)
+        force_out[:] = np.einsum("ijb,jb->ib", r, self._fd)
+        return touching, pen, xr[5].copy()
+
+    def forces_scalar(self, xs: list[float], k: int
+                      ) -> tuple[float, float, float, float, float, float, bool, float, float]:
+        """:meth:`forces_cm` for one vehicle on Python floats (the same transform, then the gear's
+        generated one-vehicle law): (force NED x3, moment FRD x3, touching, deepest penetration,
+        closing speed)."""
+        assert self._rows is not None, "set_pose before forces (batch 1)"
+        (p0, p1, p2, u0, u1, u2, r00, r01, r02, r10, r11, r12, r20, r21, r22, a0, a1, a2, a3,
+         w0, w1, w2) = self._rows[k]
+        d0, d1, d2 = xs[0] - p0, xs[1] - p1, xs[2] - p2
+        v0 = xs[3] - u0 - (w1 * d2 - w2 * d1)
+        v1 = xs[4] - u1 - (w2 * d0 - w0 * d2)
+        v2 = xs[5] - u2 - (w0 * d1 - w1 * d0)
+        qw, qx, qy, qz = xs[6], xs[7], xs[8], xs[9]
+        # conj(q_deck) (x) q: the vehicle's attitude relative to the deck
+        bw, bx, by, bz = a0, -a1, -a2, -a3
+        rw = bw * qw - bx * qx - by * qy - bz * qz
+        rx = bw * qx + bx * qw + by * qz - bz * qy
+        ry = bw * qy - bx * qz + by * qw + bz * qx
+        rz = bw * qz + bx * qy - by * qx + bz * qw
+        # the deck's NED rate in the vehicle's body axes: R(q)^T w
+        c00 = 1 - 2 * (qy * qy + qz * qz)
+        c01 = 2 * (qx * qy - qw * qz)
+        c02 = 2 * (qx * qz + qw * qy)
+        c10 = 2 * (qx * qy + qw * qz)
+        c11 = 1 - 2 * (qx * qx + qz * qz)
+        c12 = 2 * (qy * qz - qw * qx)
+        c20 = 2 * (qx * qz - qw * qy)
+        c21 = 2 * (qy * qz + qw * qx)
+        c22 = 1 - 2 * (qx * qx + qy * qy)
+        xr = [r00 * d0 + r10 * d1 + r20 * d2, r01 * d0 + r11 * d1 + r21 * d2, r02 * d0 + r12 * d1 + r22 * d2,
+              r00 * v0 + r10 * v1 + r20 * v2, r01 * v0 + r11 * v1 + r21 * v2, r02 * v0 + r12 * v1 + r22 * v2,
+              rw, rx, ry, rz,
+              xs[10] - (c00 * w0 + c10 * w1 + c20 * w2), xs[11] - (c01 * w0 + c11 * w1 + c21 * w2),
+              xs[12] - (c02 * w0 + c12 * w1 + c22 * w2)]
+        fx, fy, fz, bx_, by_, bz_, touching, pen = self.gear.forces_scalar(xr, 0.0, (0.0, 0.0, 0.0))
+        return (r00 * fx + r01 * fy + r02 * fz, r10 * fx + r11 * fy + r12 * fz, r20 * fx + r21 * fy + r22 * fz,
+                bx_, by_, bz_, touching, pen, xr[5])
+
+
+def pad_pose_one(track: ShipTrack, t_s: float, val: list[float], der: list[float], dd: list[float],
+                 lever_frd_m: tuple[float, float, float], z_g_m: float) -> PadPose:
+    """:func:`pad_pose` for one ship at one time on Python floats (the same formulas; the
+    world's B = 1 chunk end). ``val``, ``der``, ``dd``: the 7 channels' values and derivatives."""
+    u, r_turn, psi00 = track.speed_m_s, track.turn_rate_rad_s, track.course_rad
+    psi0 = psi00 + r_turn * t_s
+    c0, s0 = math.cos(psi0), math.sin(psi0)
+    if r_turn == 0.0:
+        pn = track.start_ne_m[0] + u * t_s * math.cos(psi00)
+        pe = track.start_ne_m[1] + u * t_s * math.sin(psi00)
+        an = ae = 0.0
+    else:
+        rad = u / r_turn
+        pn = track.start_ne_m[0] + rad * (s0 - math.sin(psi00))
+        pe = track.start_ne_m[1] + rad * (math.cos(psi00) - c0)
+        an, ae = -u * r_turn * s0, u * r_turn * c0
+    vn, ve = u * c0, u * s0
+    su, sw, hv, ph, th, yw = val[:6]
+    sud, swd, hvd, phd, thd, ywd = der[:6]
+    sudd, swdd, hvdd, phdd, thdd, ywdd = dd[:6]
+    ps = psi0 + yw
+    psd, psdd = r_turn + ywd, ywdd
+    cf, sf, ct, st, cp, sp = math.cos(ph), math.sin(ph), math.cos(th), math.sin(th), math.cos(ps), math.sin(ps)
+    rot = ((cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf),
+           (sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf),
+           (-st, ct * sf, ct * cf))
+    wb = (phd - psd * st, thd * cf + psd * sf * ct, -thd * sf + psd * cf * ct)
+    wbd = (phdd - psdd * st - psd * thd * ct,
+           thdd * cf - thd * phd * sf + psdd * sf * ct + psd * phd * cf * ct - psd * thd * sf * st,
+           -thdd * sf - thd * phd * cf + psdd * cf * ct - psd * phd * sf * ct - psd * thd * cf * st)
+
+    def mul(m: tuple[tuple[float, float, float], ...], x: tuple[float, ...]) -> tuple[float, float, float]:
+        return (m[0][0] * x[0] + m[0][1] * x[1] + m[0][2] * x[2],
+                m[1][0] * x[0] + m[1][1] * x[1] + m[1][2] * x[2],
+                m[2][0] * x[0] + m[2][1] * x[1] + m[2][2] * x[2])
+
+    def cross(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, float, float]:
+        return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+    w_ned, a_ned = mul(rot, wb), mul(rot, wbd)
+    ix, iy = sud - r_turn * sw, swd + r_turn * su
+    jx = sudd - 2 * r_turn * swd - r_turn**2 * su
+    jy = swdd + 2 * r_turn * sud - r_turn**2 * sw
+    p = (pn + c0 * su - s0 * sw, pe + s0 * su + c0 * sw, -z_g_m - hv)
+    v = (vn + c0 * ix - s0 * iy, ve + s0 * ix + c0 * iy, -hvd)
+    a = (an + c0 * jx - s0 * jy, ae + s0 * jx + c0 * jy, -hvdd)
+    rho = mul(rot, lever_frd_m)
+    wxr = cross(w_ned, rho)
+    awr, wwr = cross(a_ned, rho), cross(w_ned, wxr)
+    q = quat_from_euler(ph, th, ps)
+
+    def col(x: tuple[float, ...]) -> Array:
+        return np.array(x, dtype=float).reshape(1, len(x), 1)
+
+    return PadPose(
+        pos_ned_m=col(tuple(p[i] + rho[i] for i in range(3))),
+        vel_ned_m_s=col(tuple(v[i] + wxr[i] for i in range(3))),
+        accel_ned_m_s2=col(tuple(a[i] + awr[i] + wwr[i] for i in range(3))),
+        rot_deck_to_ned=np.array(rot).reshape(1, 3, 3, 1), q_ned_to_deck=col(tuple(q.tolist())),
+        omega_ned_rad_s=col(w_ned), omega_frd_rad_s=col(wb), euler_rad=col((ph, th, ps)),
+        ship_pos_ned_m=col(p), ship_vel_ned_m_s=col(v), eta_m=np.array([[val[6]]]),
+    )
