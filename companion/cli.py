@@ -49,13 +49,16 @@ def build_parser() -> argparse.ArgumentParser:
         prog="companion",
         description="Invariant-ellipsoid ship-deck landing over MAVLink (PX4 / ArduPilot companion computer).",
         epilog="Exit status: 0 landed, 2 bad option or file, 3 no usable link at start, "
-               "4 landing not completed, 1 internal error.",
+               "4 landing not completed, 5 --check found a failure (the report names it), 1 internal error.",
     )
     p.add_argument("--autopilot", metavar="URL", default=DEFAULT_AUTOPILOT_URL,
-                   help=f"autopilot connection (pymavlink string: udpin:, udpout:, tcp:, serial device) [{DEFAULT_AUTOPILOT_URL}]")
+                   help=f"autopilot connection (pymavlink string: udpin:, udpout:, tcp:, tcpin:, a serial device /dev/PATH,BAUD) [{DEFAULT_AUTOPILOT_URL}]")
     p.add_argument("--ship", metavar="URL", default=None,
                    help="ship deck reference connection [default: the autopilot's link]")
     p.add_argument("--gains", metavar="FILE", default=None, help="gain file [gains/paper_ss6.yaml]")
+    p.add_argument("--accept-gains-outside-limits", action="store_true",
+                   help="fly a gain file whose closed loop the control rate cannot carry or whose noise-driven "
+                        "command exceeds the thrust margin (experts; companion.gain_fit) [refuse it]")
     p.add_argument("--vehicle", metavar="FILE", default=None, help="vehicle parameters [companion/data/vehicle_table1.yaml]")
     p.add_argument("--profile", metavar="FILE", default=None, help="landing profile [companion/data/profile_paper.yaml]")
     p.add_argument("--autopilot-type", choices=("auto", "px4", "ardupilot"), default="auto",
@@ -74,8 +77,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--time-source", choices=("wall", "telemetry"), default="wall",
                    help="clock of the set-up and engage decisions: wall (a real autopilot) or telemetry "
                         "(a lockstep simulator: every decision at a frame, so a seeded run repeats exactly) [wall]")
+    p.add_argument("--check", action="store_true",
+                   help="pre-flight check, short of arming (companion.check, docs/safety.md): link, identity, rates, "
+                        "parameters (read only), hover thrust and the gain file's fit, the deck's rate and noise, "
+                        "signing; one line each, then exit (0 no failure, 5 a failure)")
+    p.add_argument("--check-json", metavar="FILE", default=None,
+                   help="--check: write the JSON report to FILE [check.json in the log directory]")
     p.add_argument("-v", "--verbose", action="count", default=0, help="more console output (-v info, -vv debug)")
     p.add_argument("--version", action="version", version=f"companion {__version__}")
+    # the landing service (companion.service, docs/deploy.md) and the configuration file
+    p.add_argument("--config", metavar="FILE", default=None,
+                   help="every option in one YAML file (companion.config_file); options given here override it")
+    p.add_argument("--service", dest="mode", action="store_const", const="service", default="once",
+                   help="run as a service: set up, report ready, land on a ground station's request "
+                        "(MAV_CMD_USER_1 to component 191, docs/mavlink.md), wait again [land now and exit]")
+    p.add_argument("--log-keep-sorties", metavar="N", type=int, default=100,
+                   help="service: sortie log directories kept [100]")
+    p.add_argument("--log-max-total-mb", metavar="MB", type=float, default=4000.0,
+                   help="service: the log directory's size cap, oldest sorties deleted first [4000]")
+    p.add_argument("--log-max-file-mb", metavar="MB", type=float, default=20.0,
+                   help="service: companion.log rotated at this size [20]")
+    p.add_argument("--ready-period", metavar="S", type=float, default=30.0,
+                   help="service: the ready STATUSTEXT repeated this often while waiting [30]")
+    p.add_argument("--max-sorties", metavar="N", type=int, default=0, help="service: stop after N sorties [0: never]")
+    p.add_argument("--no-service-check", action="store_true",
+                   help="service: no pre-flight check (companion.check) before the first ready report")
     return p
 
 
@@ -88,8 +114,17 @@ def _check_url(url: str, option: str) -> str:
         if not host or not port.isdigit() or not 0 < int(port) < 65536:
             raise ConfigError(f"{option} {url!r}: expected HOST:PORT after the scheme, e.g. udpin:127.0.0.1:14540")
         return url
-    if url.startswith("/dev/") or url.startswith("COM"):
-        return url
+    if url.startswith(("/dev/", "COM")) or url.lower().startswith("serial:"):
+        # pymavlink's /dev/PATH,BAUD (and serial:/dev/PATH:BAUD, rewritten to it; docs/mavlink.md, "Links")
+        import importlib.util
+
+        from companion.link.stream import parse_link_url
+
+        parsed = parse_link_url(url, option).url
+        if importlib.util.find_spec("serial") is None:
+            raise ConfigError(f"{option} {url!r}: a serial link needs pyserial "
+                              "(expected it installed: pip install 'shipdeck-landing[serial]')")
+        return parsed
     raise ConfigError(f"{option} {url!r}: expected udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or a serial device")
 
 
@@ -168,15 +203,21 @@ def _load(args: argparse.Namespace) -> dict[str, Any]:
         raise ConfigError(f"--link-timeout {args.link_timeout!r}: expected a number > 0 (s)")
     if args.max_time is not None and not (math.isfinite(args.max_time) and args.max_time > 0):
         raise ConfigError(f"--max-time {args.max_time!r}: expected a number > 0 (s)")
-    _check_url(args.autopilot, "--autopilot")
+    args.autopilot = _check_url(args.autopilot, "--autopilot")
     if args.ship is not None:
-        _check_url(args.ship, "--ship")
+        args.ship = _check_url(args.ship, "--ship")
     vehicle_path = Path(args.vehicle) if args.vehicle else DATA_DIR / "vehicle_table1.yaml"
     profile_path = Path(args.profile) if args.profile else PAPER_PROFILE_PATH
     gains_path = Path(args.gains) if args.gains else default_gain_file_path()
     vehicle = load_vehicle(vehicle_path)
     profile = load_profile(profile_path)
     gains = load_gain_file(gains_path)
+    from companion.gain_fit import check_gain_limits
+
+    # --check reports a gain file outside the limits as its gain-fit item instead of refusing it
+    check_gain_limits(gains, vehicle, profile.control_rate_hz,
+                      accept_outside_limits=bool(getattr(args, "accept_gains_outside_limits", False))
+                      or bool(getattr(args, "check", False)))
     if abs(gains.mass_kg - vehicle.mass_kg) > MASS_TOLERANCE * vehicle.mass_kg:
         raise ConfigError(f"{gains_path}: made for a {gains.mass_kg:g} kg vehicle, but {vehicle_path} says "
                           f"{vehicle.mass_kg:g} kg (expected within {MASS_TOLERANCE:.0%}: its impulse bound would not hold)")
@@ -194,14 +235,25 @@ def _load(args: argparse.Namespace) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the companion; returns the exit status (see the module docstring)."""
-    args = build_parser().parse_args(argv)
+    from companion.config_file import apply_to_parser
     from companion.errors import ConfigError, LinkError
 
+    parser = build_parser()
+    try:
+        apply_to_parser(parser, argv if argv is not None else sys.argv[1:])
+    except ConfigError as exc:
+        sys.stderr.write(f"companion: error: --config {exc}\n")
+        return 2
+    args = parser.parse_args(argv)
     try:
         loaded = _load(args)
     except ConfigError as exc:
         sys.stderr.write(f"companion: error: {exc}\n")
         return 2
+    if args.mode == "service" and not getattr(args, "check", False):  # --check wins: a one-off action
+        from companion.service_cli import run_service
+
+        return run_service(args, loaded, bind_outbound)
 
     from companion.daemon import Daemon, DaemonConfig, ExitCode
     from companion.link import CompanionLink, LinkConfig, Transport
@@ -240,13 +292,29 @@ def main(argv: list[str] | None = None) -> int:
     link = CompanionLink(ap, ship, LinkConfig(
         vehicle_system_id=sysid, ship_system_id=profile.ship_system_id,
         command_timeout_s=profile.command_timeout_s, command_retries=profile.command_retries,
-        forced_kind=loaded["kind"]))
+        forced_kind=loaded["kind"], deck_source=profile.deck_source,
+        odometry_accel_filter_s=profile.odometry_accel_filter_s))
+    if args.check:  # everything short of arming, then exit (companion.check)
+        from companion.check.cli import run_check_command
+
+        try:
+            return run_check_command(link, loaded, args, log_dir)
+        finally:
+            for t in (ap, ship):
+                if t is not None:
+                    t.close()
+            logs.close()
     identity = {"files": loaded["files"], "autopilot_url": args.autopilot, "ship_url": args.ship or args.autopilot,
-                "signing": loaded["key"] is not None, "version": __version__, "altitude_law": args.controller}
+                "signing": loaded["key"] is not None, "version": __version__, "altitude_law": args.controller,
+                "deck_source": profile.deck_source}
     daemon = Daemon(DaemonConfig(profile, loaded["vehicle"], loaded["gains"], link_timeout_s=args.link_timeout,
                                  forced_kind=loaded["kind"], controller=args.controller, identity=identity,
                                  time_source=args.time_source),
                     link, logs)
+    if profile.home_on_pad_period_s > 0.0:  # the autopilot's Return goes to the ship (docs/safety.md)
+        from companion.tasks.home import HomeOnPad
+
+        link.service_hooks.append(HomeOnPad(link, profile.home_on_pad_period_s, lambda: daemon.phase.commanding))
 
     def on_signal(signum: int, _frame: Any) -> None:
         daemon.request_stop(f"signal {signal.Signals(signum).name}")

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 
 from companion.control.law import Measurement
+from companion.deck_source import deck_limits_reason
 from companion.link import MAV_LANDED_STATE_ON_GROUND
 from companion.statemachine import Inputs, Phase
 from companion.tasks.linkloss import link_down, link_ok
@@ -127,7 +128,22 @@ def state_machine_inputs(d: InputsHost, now: float, at_tick: bool = False) -> In
         link_down=link_down(d.link, d.phase, d.link_back_tel_s),
         link_back_s=(t - d.link_back_tel_s) if d.link_back_tel_s is not None else -math.inf,
         lost_wall_s=(now - d.lost_wall_s) if d.lost_wall_s is not None else 0.0,
+        touchdown_wait_s=pi.get("touchdown_wait_s", 0.0),
+        touchdown_missed=pi.get("touchdown_missed", False),
+        deck_over_limits=deck_limits(d.link, p),
     )
+
+
+def deck_limits(link: CompanionLink, profile: LandingProfile) -> str:
+    """The deck limits' reason (empty: within them, or no limits in the profile): the latest deck
+    sample's roll and pitch enter the link's peak monitor first (companion.deck_source)."""
+    if profile.deck_max_roll_deg <= 0.0 and profile.deck_max_pitch_deg <= 0.0:
+        return ""
+    deck, mon = link.deck, link.deck_source.tilt
+    if deck is not None:
+        mon.update(deck.rx_telemetry_s, deck.q_ned_to_frd)
+    return deck_limits_reason(mon, link.telemetry_s, profile.deck_max_roll_deg, profile.deck_max_pitch_deg,
+                              profile.deck_limit_window_s)
 
 
 def deck_ok(link: CompanionLink, profile: LandingProfile) -> np.ndarray:
@@ -143,4 +159,7 @@ def raw_measurement(link: CompanionLink) -> Measurement:
                        np.asarray(pos.vel_ned_m_s, dtype=float) if pos is not None else nan3,
                        np.asarray(att.q_ned_to_frd, dtype=float) if att is not None else np.full(4, np.nan),
                        np.asarray(deck.pos_ned_m, dtype=float) if deck is not None else nan3,
-                       np.asarray(deck.vel_ned_m_s, dtype=float) if deck is not None else nan3)
+                       np.asarray(deck.vel_ned_m_s, dtype=float) if deck is not None else nan3,
+                       None if deck is None else np.asarray(deck.q_ned_to_frd, dtype=float),
+                       None if deck is None or deck.accel_ned_m_s2 is None
+                       else np.asarray(deck.accel_ned_m_s2, dtype=float))

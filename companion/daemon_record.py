@@ -101,8 +101,13 @@ def touchdown_record(t: float, pos: PositionSample, deck: DeckSample | None, cmd
     if not rel_h <= gear_height_m + 0.02:
         return None
     rel_v = float(deck.vel_ned_m_s[2] - pos.vel_ned_m_s[2]) if deck is not None else math.nan
-    return {"t_s": t, "e1_m": float(cmd.e1_m), "e2_m_s": float(cmd.e2_m_s), "rel_speed_m_s": rel_v,
-            "lateral_error_m": float(np.hypot(*cmd.lateral_error_ned_m)), "v_noise": float(cmd.v_noise)}
+    out = {"t_s": t, "e1_m": float(cmd.e1_m), "e2_m_s": float(cmd.e2_m_s), "rel_speed_m_s": rel_v,
+           "lateral_error_m": float(np.hypot(*cmd.lateral_error_ned_m)), "v_noise": float(cmd.v_noise)}
+    q = getattr(deck, "q_ned_to_frd", None)
+    if q is not None:  # the deck's tilt as the deck source reports it (issue 13; 0 on the paper's deck)
+        roll, pitch, _ = frames.euler_from_quat(np.asarray(q, dtype=float))
+        out["deck_roll_deg"], out["deck_pitch_deg"] = math.degrees(float(roll)), math.degrees(float(pitch))
+    return out
 
 
 class OutcomeHost(Protocol):

@@ -280,3 +280,54 @@ def check_certificate(
         residuals["control bound LMI"] = -float(np.min(np.linalg.eigvalsh(0.5 * (c + c.T))))
         tolerances["control bound LMI"] = rtol * float(np.linalg.norm(c, 2))
     return CertificateCheck(residuals, tolerances)
+
+
+# -- the augmented (integral-action) heave error system ---------------------------------------
+#
+# With the integrator ``z_dot = e_1`` of the measured height error and the feedback
+# ``u_eq = K_1 e_1 + K_2 e_2 + K_3 z``, a constant vertical specific-force offset ``d`` (a wrong
+# hover thrust, payload, battery sag) moves the equilibrium to ``e = 0``, ``z* = -d / K_3``. In
+# the shifted state ``x = (e_1, e_2, z - z*)`` the loop is again linear with the same bounded
+# disturbances (``d`` is absorbed by the shift):
+#
+#     x_dot = (A_a + B_a K) x + sum_i D_ai w_i,   A_a = [[0, 1, 0], [0, 0, 0], [1, 0, 0]],
+#     B_a = [0, 1, 0]^T,  D_ai = [D_i; 0],
+#
+# so every certificate above applies with ``(A_a, B_a)``. The measurement noise enters both the
+# feedback and the integrator: ``N = B_a K_12 E + [0; 0; 1] [E_1, 0]`` (E = diag(E_1, E_2)).
+
+A_AUG: Array = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+"""State matrix of the augmented heave error system ``x = (e_1, e_2, z - z*)`` (m, m/s, m s)."""
+A_AUG.flags.writeable = False
+
+B_AUG: Array = np.array([[0.0], [1.0], [0.0]])
+"""Input matrix of the augmented system (``u_eq`` in m/s^2 enters the velocity error)."""
+B_AUG.flags.writeable = False
+
+
+def augmented_disturbances(delta_ship_m_s2: float, delta_wind_m_s2: float) -> list[Array]:
+    """``D_a1 = [0, -Delta_1, 0]^T``, ``D_a2 = [0, Delta_2, 0]^T`` (the integrator sees no
+    disturbance directly: it integrates the height error)."""
+    return [np.vstack([d, [[0.0]]]) for d in heave_disturbances(delta_ship_m_s2, delta_wind_m_s2)]
+
+
+def augmented_noise_input_matrix(k: ArrayLike, noise_bound: ArrayLike) -> Array:
+    """Noise input ``N`` (3, 2) of the augmented loop with ``u_eq = K (x + [n; 0])`` and
+    ``z_dot = e_1 + n_1``, ``n = E w_n``, ``|w_n|_2 <= 1``: ``B_a K_12 E + e_3 [E_1, 0]``."""
+    k3 = np.asarray(k, dtype=float).ravel()
+    e = np.asarray(noise_bound, dtype=float).ravel()
+    out: Array = np.zeros((3, 2))
+    out[1, 0] = k3[0] * e[0]
+    out[1, 1] = k3[1] * e[1]
+    out[2, 0] = e[0]
+    return out
+
+
+def project(p: ArrayLike, n: int = 2) -> Array:
+    """Shape matrix of the projection of ``{x : x^T P^-1 x <= 1}`` onto its first ``n``
+    coordinates: the leading ``n x n`` block of ``P`` (the largest ``|e_i|`` over the ellipsoid is
+    ``sqrt(P[i, i])`` either way). For the augmented ellipsoid, the certified set of the heave
+    error ``(e_1, e_2)`` whatever the (unmeasurable) integrator offset ``z - z*``."""
+    block: Array = np.array(np.asarray(p, dtype=float)[:n, :n])
+    out: Array = 0.5 * (block + block.T)
+    return out

@@ -18,6 +18,7 @@ Every function accepts arrays with leading batch dimensions (quaternions ``(...,
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -267,3 +268,76 @@ def quat_and_body_rates_from_euler(roll_rad: ArrayLike, pitch_rad: ArrayLike, ya
                               np.asarray(yaw_rate, float)[()]))
     return (quat_from_euler(roll_rad, pitch_rad, yaw_rad),
             body_rates_from_euler_rates(roll_rad, pitch_rad, rates))
+
+
+# -- geodesy: WGS-84 geodetic <-> the local NED frame of an origin (the beacon's and GPS origin's) --
+WGS84_A_M: float = 6378137.0
+"""WGS-84 semi-major axis (m)."""
+WGS84_F: float = 1.0 / 298.257223563
+"""WGS-84 flattening."""
+_WGS84_E2: float = WGS84_F * (2.0 - WGS84_F)
+
+
+def ecef_from_geodetic(lat_deg: ArrayLike, lon_deg: ArrayLike, alt_m: ArrayLike) -> Array:
+    """Earth-centred, Earth-fixed coordinates (..., 3) m of WGS-84 latitude, longitude (deg) and
+    ellipsoidal height (m)."""
+    lat, lon = np.radians(np.asarray(lat_deg, float)), np.radians(np.asarray(lon_deg, float))
+    h = np.asarray(alt_m, float)
+    n = WGS84_A_M / np.sqrt(1.0 - _WGS84_E2 * np.sin(lat) ** 2)
+    return np.stack(np.broadcast_arrays((n + h) * np.cos(lat) * np.cos(lon),
+                                        (n + h) * np.cos(lat) * np.sin(lon),
+                                        (n * (1.0 - _WGS84_E2) + h) * np.sin(lat)), axis=-1)
+
+
+def geodetic_from_ecef(ecef_m: ArrayLike) -> tuple[Array, Array, Array]:
+    """(latitude deg, longitude deg, height m) of ECEF points (..., 3): the fixed-point
+    iteration on the latitude (converged to below 1e-12 rad within a few hundred km of the
+    surface in 6 passes)."""
+    p3 = np.asarray(ecef_m, float)
+    x, y, z = p3[..., 0], p3[..., 1], p3[..., 2]
+    p = np.hypot(x, y)
+    lon = np.arctan2(y, x)
+    lat = np.arctan2(z, p * (1.0 - _WGS84_E2))
+    h = np.zeros_like(p)
+    for _ in range(6):
+        n = WGS84_A_M / np.sqrt(1.0 - _WGS84_E2 * np.sin(lat) ** 2)
+        h = p / np.cos(lat) - n
+        lat = np.arctan2(z, p * (1.0 - _WGS84_E2 * n / (n + h)))
+    return np.degrees(lat), np.degrees(lon), h
+
+
+def _ecef_to_ned_rotation(lat_deg: float, lon_deg: float) -> Array:
+    la, lo = math.radians(lat_deg), math.radians(lon_deg)
+    sl, cl, so, co = math.sin(la), math.cos(la), math.sin(lo), math.cos(lo)
+    return np.array([[-sl * co, -sl * so, cl], [-so, co, 0.0], [-cl * co, -cl * so, -sl]])
+
+
+@functools.lru_cache(maxsize=16)
+def _origin_frame(lat_deg: float, lon_deg: float, alt_m: float) -> tuple[Array, Array]:
+    """The origin's ECEF position and ECEF-to-NED rotation, read-only: an origin is fixed for a
+    run, so each 50 Hz conversion reuses them (the same values as computing them afresh)."""
+    ecef = ecef_from_geodetic(lat_deg, lon_deg, alt_m)
+    rot = _ecef_to_ned_rotation(lat_deg, lon_deg)
+    ecef.setflags(write=False)
+    rot.setflags(write=False)
+    return ecef, rot
+
+
+def ned_from_geodetic(lat_deg: ArrayLike, lon_deg: ArrayLike, alt_m: ArrayLike, origin_lat_deg: float,
+                      origin_lon_deg: float, origin_alt_m: float) -> Array:
+    """The local NED position (..., 3) m of WGS-84 points relative to an origin (deg, deg, m):
+    exact (through ECEF), not a flat-Earth approximation. The inverse of :func:`geodetic_from_ned`."""
+    o_ecef, rot = _origin_frame(float(origin_lat_deg), float(origin_lon_deg), float(origin_alt_m))
+    d = ecef_from_geodetic(lat_deg, lon_deg, alt_m) - o_ecef
+    out: Array = d @ rot.T
+    return out
+
+
+def geodetic_from_ned(pos_ned_m: ArrayLike, origin_lat_deg: float, origin_lon_deg: float,
+                      origin_alt_m: float) -> tuple[Array, Array, Array]:
+    """(latitude deg, longitude deg, height m) of local NED positions (..., 3) m relative to an
+    origin: exact, through ECEF (what the simulator's GLOBAL_POSITION_INT and beacon send)."""
+    ned = np.asarray(pos_ned_m, float)
+    o_ecef, rot = _origin_frame(float(origin_lat_deg), float(origin_lon_deg), float(origin_alt_m))
+    ecef = ned @ rot + o_ecef
+    return geodetic_from_ecef(ecef)

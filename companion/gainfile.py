@@ -39,6 +39,8 @@ Array = NDArray[np.float64]
 
 SCHEMA_PREFIX = "shipdeck-gains/"
 SUPPORTED_MAJOR = 1
+INTEGRAL_MAJOR = 2
+"""Schema 2: the heave law with integral action (``K_integral``, 3x3 ``P`` of the augmented state)."""
 PAPER_GAIN_FILE_NAME = "paper_ss6.yaml"
 SEA_STATES = (3, 4, 5, 6, 7)
 
@@ -81,6 +83,23 @@ class GainSet:
     provenance: Mapping[str, Any]
     path: Path
     sha256: str
+    k_integral: float = 0.0
+    """``K_3`` of ``u_eq = K e + K_3 z``, ``z_dot = e_1`` (1/s^3); 0 for a schema-1 file (the paper's law)."""
+    integral_limit_m_s2: float = 0.0
+    """The constant offset ``|K_3 z|`` the certificate allows (m/s^2; 0 without integral action)."""
+    u_feedback_m_s2: float | None = None
+    """Schema 2: the feedback's share of the control bound (eq. 27 holds with it)."""
+    control_rate_hz: float | None = None
+    """Schema 2: the control rate the design was made for (Hz)."""
+    command_delay_s: float | None = None
+    """Schema 2: the command delay the design was made for (s)."""
+    p_augmented: Mapping[str, Array] | None = None
+    """Schema 2: the 3x3 shape matrices ``nominal``, ``noise``, ``noise_tight`` of the augmented
+    state ``(e_1, e_2, z - z*)``; ``p_nominal`` ... are then their (e_1, e_2) projections."""
+
+    @property
+    def has_integral(self) -> bool:
+        return self.k_integral != 0.0
 
     @property
     def closed_loop_eigenvalues(self) -> NDArray[np.inexact[Any]]:
@@ -168,10 +187,10 @@ class _Reader:
                             + f", got {value!r}")
         return np.array([self.number(v, f"{key}[{i}]", ge=ge, gt=gt, unit=unit) for i, v in enumerate(value)])
 
-    def matrix(self, value: Any, key: str) -> Array:
-        if (not isinstance(value, (list, tuple)) or len(value) != 2
-                or not all(isinstance(r, (list, tuple)) and len(r) == 2 for r in value)):
-            raise self.fail(f"key {key}: expected a 2x2 list of lists, got {value!r}")
+    def matrix(self, value: Any, key: str, n: int = 2) -> Array:
+        if (not isinstance(value, (list, tuple)) or len(value) != n
+                or not all(isinstance(r, (list, tuple)) and len(r) == n for r in value)):
+            raise self.fail(f"key {key}: expected a {n}x{n} list of lists, got {value!r}")
         return np.array([[self.number(v, f"{key}[{i}][{j}]") for j, v in enumerate(r)]
                          for i, r in enumerate(value)])
 
@@ -206,8 +225,10 @@ def load_gain_file(path: str | Path, *, rtol: float = ellipsoid.DEFAULT_RTOL) ->
 
     schema = rd.get(data, "schema")
     m = re.fullmatch(re.escape(SCHEMA_PREFIX) + r"(\d+)(\.\d+)*", str(schema)) if isinstance(schema, str) else None
-    if m is None or int(m.group(1)) != SUPPORTED_MAJOR:
-        raise rd.fail(f"key schema: expected '{SCHEMA_PREFIX}{SUPPORTED_MAJOR}', got {schema!r}")
+    if m is None or int(m.group(1)) not in (SUPPORTED_MAJOR, INTEGRAL_MAJOR):
+        raise rd.fail(f"key schema: expected '{SCHEMA_PREFIX}{SUPPORTED_MAJOR}' or "
+                      f"'{SCHEMA_PREFIX}{INTEGRAL_MAJOR}', got {schema!r}")
+    integral = int(m.group(1)) == INTEGRAL_MAJOR
 
     design = rd.mapping(rd.get(data, "design"), "design")
 
@@ -238,6 +259,12 @@ def load_gain_file(path: str | Path, *, rtol: float = ellipsoid.DEFAULT_RTOL) ->
         raise rd.fail(f"key design.control_bound: expected one of nominal, noise, none, got {control_bound!r}")
 
     k = rd.vector(rd.get(data, "K"), "K", 2, unit="1/s^2, 1/s")
+    if integral:
+        return _load_integral(rd, data, design, k, raw_meta={
+            "alpha": alpha, "tau": tau, "tau_noise": tau_noise, "tau_tight": tau_tight, "d_ship": d_ship,
+            "d_wind": d_wind, "u_max": u_max, "noise_bound": noise_bound, "sea": sea, "wind_kt": wind_kt,
+            "objective": objective, "control_bound": control_bound, "schema": str(schema), "digest": digest},
+            rtol=rtol)
     sa = ellipsoid.spectral_abscissa(ellipsoid.closed_loop(k))
     if not sa < 0.0:
         raise rd.fail(f"key K: K={k.tolist()} does not stabilise the plant "
@@ -291,4 +318,94 @@ def load_gain_file(path: str | Path, *, rtol: float = ellipsoid.DEFAULT_RTOL) ->
         impulse_bound_n_s=imp, mass_kg=mass, sea_state=sea, wind_kt=wind_kt, objective=objective,
         control_bound=control_bound, schema=str(schema),
         provenance=types.MappingProxyType(dict(prov)), path=p.resolve(), sha256=digest,
+    )
+
+
+def _check_spd(rd: _Reader, name: str, pm: Array) -> None:
+    scale = float(np.max(np.abs(pm)))
+    if float(np.max(np.abs(pm - pm.T))) > 1e-9 * max(scale, 1e-300):
+        raise rd.fail(f"key {name}: expected a symmetric matrix, got {pm.tolist()}")
+    lam = np.linalg.eigvalsh(pm)
+    if not lam[0] > 1e-12 * max(lam[-1], 0.0) or not lam[-1] > 0.0:
+        raise rd.fail(f"key {name}: not positive definite (eigenvalues {lam.tolist()})")
+
+
+def _load_integral(rd: _Reader, data: Mapping[str, Any], design: Mapping[str, Any], k: Array,
+                   raw_meta: dict[str, Any], rtol: float) -> GainSet:
+    """The schema-2 part of :func:`load_gain_file`: the augmented certificates re-checked with
+    ``(A_AUG, B_AUG)``, the control bound of eq. 27 with the feedback share ``u_feedback_m_s2``,
+    and ``u_feedback + integral_limit + |K E|_2 <= u_max`` (the thrust margin shared)."""
+    mt = raw_meta
+    k3_val = rd.number(rd.get(data, "K_integral"), "K_integral", unit="1/s^3")
+    if not k3_val < 0.0:
+        raise rd.fail(f"key K_integral: expected a number < 0 (1/s^3), got {k3_val!r}")
+    k3 = np.array([k[0], k[1], k3_val])
+    sa = ellipsoid.spectral_abscissa(ellipsoid.closed_loop(k3, ellipsoid.A_AUG, ellipsoid.B_AUG))
+    if not sa < 0.0:
+        raise rd.fail(f"keys K, K_integral: K={k3.tolist()} does not stabilise the augmented plant "
+                      f"(max Re eig = {sa:.6g}, expected < 0)")
+
+    def dnum(key: str, **kw: Any) -> float:
+        v = rd.number(rd.get(design, key, "design."), f"design.{key}", **kw)
+        assert v is not None
+        return float(v)
+
+    lim = dnum("integral_limit_m_s2", ge=0.0, unit="m/s^2")
+    u_fb = dnum("u_feedback_m_s2", gt=0.0, unit="m/s^2")
+    rate = dnum("control_rate_hz", gt=0.0, unit="Hz")
+    delay = dnum("command_delay_s", ge=0.0, unit="s")
+    e = mt["noise_bound"]
+    u_noise = float(math.hypot(k3[0] * e[0], k3[1] * e[1]))
+    if u_fb + lim + u_noise > mt["u_max"] * (1.0 + 1e-9):
+        raise rd.fail(f"keys design.u_feedback_m_s2 + integral_limit_m_s2 + |K E| = {u_fb:.4g} + {lim:.4g} + "
+                      f"{u_noise:.4g} m/s^2 exceed design.u_max_m_s2 = {mt['u_max']:.4g} m/s^2")
+    mats = {name: rd.matrix(rd.get(data, name), name, 3) for name in ("P_nominal", "P_noise", "P_noise_tight")}
+    for name, pm in mats.items():
+        _check_spd(rd, name, pm)
+    for key, want in (("design.tau", 2), ("design.tau_noise", 3), ("design.tau_noise_tight", 3)):
+        got = {"design.tau": mt["tau"], "design.tau_noise": mt["tau_noise"], "design.tau_noise_tight": mt["tau_tight"]}[key]
+        if len(got) != want:  # pragma: no cover - the vectors were read with these lengths
+            raise rd.fail(f"key {key}: expected {want} values")
+    ds = ellipsoid.augmented_disturbances(mt["d_ship"], mt["d_wind"])
+    cols = ds + [ellipsoid.augmented_noise_input_matrix(k3, e)]
+    a, b = ellipsoid.A_AUG, ellipsoid.B_AUG
+    checks = {
+        "P_nominal": ellipsoid.check_certificate(k3, mats["P_nominal"], ds, mt["tau"], u_max=u_fb, a=a, b=b, rtol=rtol),
+        "P_noise": ellipsoid.check_certificate(k3, mats["P_noise"], cols, mt["tau_noise"], a=a, b=b, rtol=rtol),
+        "P_noise_tight": ellipsoid.check_certificate(k3, mats["P_noise_tight"], cols, mt["tau_tight"], a=a, b=b,
+                                                     rtol=rtol),
+    }
+    tau_key = {"P_nominal": "design.tau", "P_noise": "design.tau_noise", "P_noise_tight": "design.tau_noise_tight"}
+    for name, c in checks.items():
+        if not c.ok:
+            raise rd.fail(f"key {name}: augmented certificate does not hold with K, K_integral and "
+                          f"{tau_key[name]}: {c.describe_failure()}")
+    bounds = rd.mapping(rd.get(data, "bounds"), "bounds")
+    e1 = rd.number(rd.get(bounds, "e1_max_m", "bounds."), "bounds.e1_max_m", gt=0.0, unit="m")
+    e2 = rd.number(rd.get(bounds, "e2_max_m_s", "bounds."), "bounds.e2_max_m_s", gt=0.0, unit="m/s")
+    imp = rd.number(rd.get(bounds, "impulse_bound_n_s", "bounds."), "bounds.impulse_bound_n_s", gt=0.0, unit="N s")
+    mass = rd.number(rd.get(bounds, "mass_kg", "bounds."), "bounds.mass_kg", gt=0.0, unit="kg")
+    assert e1 is not None and e2 is not None and imp is not None and mass is not None
+    e1_cert = min(math.sqrt(mats[n][0, 0]) for n in ("P_noise", "P_noise_tight"))
+    e2_cert = min(math.sqrt(mats[n][1, 1]) for n in ("P_noise", "P_noise_tight"))
+    slack = 1.0 - 1e-9
+    if e1 < e1_cert * slack:
+        raise rd.fail(f"key bounds.e1_max_m: {e1!r} m is smaller than the certified {e1_cert:.6g} m")
+    if e2 < e2_cert * slack:
+        raise rd.fail(f"key bounds.e2_max_m_s: {e2!r} m/s is smaller than the certified {e2_cert:.6g} m/s")
+    if imp < mass * e2 * slack:
+        raise rd.fail(f"key bounds.impulse_bound_n_s: {imp!r} N s is below mass_kg * e2_max_m_s = {mass * e2:.6g} N s")
+    prov = rd.mapping(rd.get(data, "provenance"), "provenance")
+    proj = {n: _ro(ellipsoid.project(mats[n])) for n in mats}
+    return GainSet(
+        k=_ro(k), p_nominal=proj["P_nominal"], p_noise=proj["P_noise"], p_noise_tight=proj["P_noise_tight"],
+        alpha=mt["alpha"], tau=mt["tau"], tau_noise=mt["tau_noise"], tau_noise_tight=mt["tau_tight"],
+        delta_ship_m_s2=mt["d_ship"], delta_wind_m_s2=mt["d_wind"], u_max_m_s2=float(mt["u_max"]),
+        noise_bound=_ro(e), e1_max_m=e1, e2_max_m_s=e2, impulse_bound_n_s=imp, mass_kg=mass,
+        sea_state=mt["sea"], wind_kt=mt["wind_kt"], objective=mt["objective"], control_bound=mt["control_bound"],
+        schema=mt["schema"], provenance=types.MappingProxyType(dict(prov)), path=rd.path.resolve(),
+        sha256=mt["digest"], k_integral=float(k3_val), integral_limit_m_s2=lim, u_feedback_m_s2=u_fb,
+        control_rate_hz=rate, command_delay_s=delay,
+        p_augmented=types.MappingProxyType({"nominal": _ro(mats["P_nominal"]), "noise": _ro(mats["P_noise"]),
+                                            "noise_tight": _ro(mats["P_noise_tight"])}),
     )

@@ -272,3 +272,101 @@ class RunLogs:
                     obj.close()
                 except OSError as exc:
                     log.warning("closing a log: %s", exc)
+
+
+SORTIE_PREFIX = "sortie-"
+"""Sortie directories of a service's log root: ``sortie-0001-20261217-171500`` (a number, then
+the wall time it began)."""
+
+
+def dir_bytes(path: Path) -> int:
+    """The bytes of the files under ``path`` (0 if it cannot be read)."""
+    total = 0
+    try:
+        for p in path.rglob("*"):
+            try:
+                if p.is_file():
+                    total += p.stat().st_size
+            except OSError:
+                continue
+    except OSError:
+        return 0
+    return total
+
+
+class SortieLogs:
+    """The bounded logs of a service (``companion --service``): one directory of
+    :class:`RunLogs` per sortie under ``root`` (``companion.tlog``, ``ticks.csv``, ``run.json``:
+    a sortie's files are never cut, so nothing of a sortie is lost), of which at most
+    ``keep_sorties`` are kept and, beside the service's own files, at most ``max_total_bytes``
+    in all: after each sortie the oldest whole sortie directories are deleted (never the one
+    being written). The service's own text log rotates by size (:meth:`service_log_handler`)."""
+
+    def __init__(self, root: str | Path, keep_sorties: int = 100, max_total_bytes: int = 4_000_000_000,
+                 max_file_bytes: int = 20_000_000, clock: Callable[[], float] = time.time):
+        self.root = Path(root)
+        self.keep_sorties = max(1, int(keep_sorties))
+        self.max_total_bytes = max(1, int(max_total_bytes))
+        self.max_file_bytes = max(1, int(max_file_bytes))
+        self.clock = clock
+        self.deleted = 0
+
+    def sortie_dirs(self) -> list[Path]:
+        """The sortie directories, oldest first (by their number)."""
+        if not self.root.is_dir():
+            return []
+        out = [p for p in self.root.iterdir() if p.is_dir() and p.name.startswith(SORTIE_PREFIX)]
+        return sorted(out, key=lambda p: p.name)
+
+    def next_number(self) -> int:
+        nums = []
+        for p in self.sortie_dirs():
+            try:
+                nums.append(int(p.name[len(SORTIE_PREFIX):].split("-", 1)[0]))
+            except ValueError:
+                continue
+        return max(nums, default=0) + 1
+
+    def open_sortie(self) -> RunLogs:
+        """A new sortie's logs (opened), numbered after the newest on disk."""
+        stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(self.clock()))
+        d = self.root / f"{SORTIE_PREFIX}{self.next_number():04d}-{stamp}"
+        return RunLogs(d).open()
+
+    def prune(self, keep: Path | None = None) -> list[Path]:
+        """Delete the oldest sortie directories beyond ``keep_sorties`` and ``max_total_bytes``
+        (``keep``: a directory never deleted, the sortie being written). Returns those deleted."""
+        import shutil
+
+        dirs = [d for d in self.sortie_dirs() if d != keep]
+        sizes = {d: dir_bytes(d) for d in dirs}
+        kept_current = 1 if keep is not None else 0
+        total = sum(sizes.values()) + (dir_bytes(keep) if keep is not None else 0) + self.service_bytes()
+        gone: list[Path] = []
+        while dirs and (len(dirs) + kept_current > self.keep_sorties or total > self.max_total_bytes):
+            d = dirs.pop(0)
+            shutil.rmtree(d, ignore_errors=True)
+            total -= sizes[d]
+            gone.append(d)
+            self.deleted += 1
+        if gone:
+            log.info("logs: deleted %d old sortie directories (keep %d, at most %.0f MB)", len(gone),
+                     self.keep_sorties, self.max_total_bytes / 1e6)
+        return gone
+
+    def service_bytes(self) -> int:
+        """The service's own files in the root (its rotated text log, ``service.json``)."""
+        if not self.root.is_dir():
+            return 0
+        return sum(p.stat().st_size for p in self.root.iterdir() if p.is_file())
+
+    def total_bytes(self) -> int:
+        return dir_bytes(self.root)
+
+    def service_log_handler(self, backups: int = 3) -> logging.Handler:
+        """``<root>/companion.log``, rotated by size (``max_file_bytes``, ``backups`` old files)."""
+        from logging.handlers import RotatingFileHandler
+
+        self.root.mkdir(parents=True, exist_ok=True)
+        return RotatingFileHandler(self.root / "companion.log", maxBytes=self.max_file_bytes,
+                                   backupCount=int(backups), encoding="utf-8")

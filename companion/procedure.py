@@ -38,7 +38,9 @@ import numpy as np
 from companion import frames
 from companion.constants import GRAVITY_M_S2
 from companion.control import reference as refs
+from companion.control import touchdown as tdr
 from companion.control.law import Command, Measurement, Reference
+from companion.deck_source_heading import align_heading
 from companion.procedure_math import (
     _CLIMBING,
     _CODE,
@@ -49,11 +51,15 @@ from companion.procedure_math import (
     _TOUCHDOWN,
     _TRACKING,
     PHASES,
+    _deck_mean_one,
     _descent_one,
     _mask,
     _quintic_one,
 )
 from companion.statemachine import Phase
+
+_ALIGNING = _mask(Phase.CLIMB, Phase.TRACK)
+"""Phases in which the held heading turns toward the ship's (profile align_heading_rate_deg_s)."""
 
 if TYPE_CHECKING:
     from companion.control._num import Array
@@ -82,6 +88,7 @@ class LandingProcedure:
         self.pad_xy = np.full((b, 2), np.nan)
         self.hold_pos = np.full((b, 3), np.nan)
         self.yaw_hold = np.full(b, np.nan)
+        self._align_t: float | None = None  # the heading turned toward the ship's (deck_source_heading)
         self.climb = np.full((b, 5), np.nan)  # t0, T, H0, rate0, H1
         self.climb_done = np.zeros(b, dtype=bool)
         self.transfer_t0 = np.full(b, np.nan)
@@ -100,6 +107,8 @@ class LandingProcedure:
         self._prev_tilt = np.ones(b)
         self._push_f = np.full(b, np.nan)
         self._rel_h_f = np.full(b, np.nan)
+        self.td = (tdr.TouchdownProcedure(tdr.TouchdownParams.from_profile(profile, vehicle), b)
+                   if getattr(profile, "touchdown_rule", "sink") == "predicted" else None)
 
     # -- phase masks ------------------------------------------------------------------------------
     def in_phase(self, *phases: Phase) -> np.ndarray:
@@ -115,8 +124,10 @@ class LandingProcedure:
     def update_deck_mean(self, t: float, pad_pos_ned_m: np.ndarray, deck_ok: np.ndarray) -> None:
         """Low-pass the deck height where the deck data are fresh: d_s = -z_pad - pad_above_deck,
         d <- d_s at first, then d + (d_s - d) min(1, dt / tau), dt clipped to [0, 1] s."""
+        if self.td is not None:  # the deck predictor's samples (companion.control.touchdown)
+            self.td.feed(t, np.asarray(pad_pos_ned_m, dtype=float).reshape(self.b, 3)[:, 2], deck_ok)
         if self.b == 1 and self.single_path:
-            self._update_deck_mean_one(t, pad_pos_ned_m, deck_ok)
+            _deck_mean_one(self, t, pad_pos_ned_m, deck_ok)
             return
         ok = np.asarray(deck_ok, dtype=bool)
         if not ok.any():
@@ -130,24 +141,6 @@ class LandingProcedure:
         self.deck_mean = np.where(ok, mean, self.deck_mean)
         self.deck_mean_t = np.where(ok, t, self.deck_mean_t)
         self.pad_xy = np.where(ok[:, None], pad[:, :2], self.pad_xy)
-
-    def _update_deck_mean_one(self, t: float, pad_pos_ned_m: np.ndarray, deck_ok: np.ndarray) -> None:
-        """:meth:`update_deck_mean` at B = 1 in floats (the same operations)."""
-        if not bool(np.ravel(deck_ok)[0]):
-            return
-        px, py, pz = np.ravel(np.asarray(pad_pos_ned_m, dtype=float)).tolist()
-        ds = -pz - self.p.pad_above_deck_m
-        dm = float(self.deck_mean[0])
-        new = math.isnan(dm)
-        d = t - (t if new else float(self.deck_mean_t[0]))
-        d = d if (d != d or d >= 0.0) else 0.0  # np.clip(d, 0, 1)
-        dt = d if (d != d or d <= 1.0) else 1.0
-        x = dt / self.p.deck_mean_time_constant_s
-        gain = x if (x != x or x < 1.0) else 1.0  # np.minimum(1.0, x)
-        self.deck_mean[0] = ds if new else dm + (ds - dm) * gain
-        self.deck_mean_t[0] = t
-        self.pad_xy[0, 0] = px
-        self.pad_xy[0, 1] = py
 
     def frozen_pad(self) -> tuple[np.ndarray, np.ndarray]:
         """The frozen pad (B, 3) at the mean deck (0 before any deck) and its zero velocity; its
@@ -188,6 +181,9 @@ class LandingProcedure:
         Shapes follow ``meas`` (B = 1 with unbatched arrays gives scalars; that case, the
         daemon's, goes through :meth:`_reference_one` in plain floats, this array code being the
         reference)."""
+        if meas.pad_q_ned_to_frd is not None and self.p.align_heading_rate_deg_s > 0.0:  # issue 13
+            self.yaw_hold, self._align_t = align_heading(self.yaw_hold, _ALIGNING[self.codes], meas.pad_q_ned_to_frd,
+                                                         t, self._align_t, self.p.align_heading_rate_deg_s)
         if self.b == 1 and self.single_path and np.ndim(meas.pos_ned_m) == 1:
             return self._reference_one(t, meas)
         p = self.p
@@ -220,6 +216,8 @@ class LandingProcedure:
             s = self._landing_descent()(np.where(track, t - self.track_t0, 0.0))
             h, hr, ha = (np.where(track, s.height_m, h), np.where(track, s.rate_m_s, hr),
                          np.where(track, s.accel_m_s2, ha))
+            if self.td is not None:  # the hold and the committed sink after t_c
+                h, hr, ha = self.td.reference(t - self.track_t0, track, h, hr, ha, self._landing_descent())
         if climb.any():
             cl = np.where(np.isnan(self.climb), 1.0, self.climb)
             q = refs.smooth_climb(t - cl[:, 0], cl[:, 1], cl[:, 2], cl[:, 3], cl[:, 4])
@@ -267,6 +265,8 @@ class LandingProcedure:
         h, hr, ha = float(p.safe_height_m), 0.0, 0.0
         if track:
             h, hr, ha = _descent_one(self._landing_descent(), t - float(self.track_t0[0]))
+            if self.td is not None:
+                h, hr, ha = self.td.reference_one(t - float(self.track_t0[0]), h, hr, ha, self._landing_descent())
         if climb:
             cl = [1.0 if math.isnan(v) else v for v in self.climb[0].tolist()]
             h, hr, ha = _quintic_one(t - cl[0], cl[1], cl[2], cl[3], 0.0, cl[4])
@@ -300,6 +300,8 @@ class LandingProcedure:
         One landing (B = 1, the daemon's) goes through :meth:`_accumulate_one` in plain floats
         (numpy's per-call overhead was most of this method's time there); this array code is the
         reference, and ``tests/companion/test_single_path.py`` holds the two equal."""
+        if self.td is not None:  # the touchdown rule: wait in the hold, commit
+            self.td.step(t, dt, self.codes == _DESCEND, t - self.track_t0, self._descent, cmd.e1_m, cmd.e2_m_s)
         if self.b == 1 and self.single_path:
             self._accumulate_one(t, dt, meas, cmd, live)
             return
@@ -396,7 +398,8 @@ class LandingProcedure:
                 "track_time_s": (t - tt) if tracking else 0.0, "track_duration_s": float(self.track_duration[i]),
                 "attracted": tracking and t - tt >= float(self.attraction_s[i]),
                 "v_noise": float(self.last_v_noise[i]), "v_excess_s": float(self.v_excess_s[i]),
-                "contact_s": float(self.contact_s[i]), "attempts": max(int(self.attempts[i]), 1)}
+                "contact_s": float(self.contact_s[i]), "attempts": max(int(self.attempts[i]), 1),
+                **(self.td.inputs(i) if self.td is not None else {})}
 
     # -- phase entry ----------------------------------------------------------------------------------
     def enter(self, i: int, phase: Phase, t: float, meas: Measurement, deck_ok: bool, controller: Any) -> None:
@@ -405,6 +408,8 @@ class LandingProcedure:
         ``controller`` the law whose ``monitor.attraction_time_s`` gives eq. 28's time."""
         self.set_phase(i, phase)
         p = self.p
+        if self.td is not None and phase in (Phase.CLIMB, Phase.TRACK, Phase.WAVE_OFF, Phase.LINK_LOST):
+            self.td.restart(i, controller.k if phase is Phase.TRACK else None)
         if phase is Phase.CLIMB:
             self.attempts[i] += 1
             self._start_climb(i, t, p.hover_height_m, meas, live=bool(deck_ok))

@@ -5,6 +5,9 @@ holds the two equal)."""
 
 from __future__ import annotations
 
+import math
+from typing import Any
+
 import numpy as np
 
 from companion.control import reference as refs
@@ -79,5 +82,25 @@ def _descent_one(desc: refs.LandingDescent, t: float) -> tuple[float, float, flo
     return h, r_end, 0.0
 
 
+def _deck_mean_one(proc: Any, t: float, pad_pos_ned_m: np.ndarray, deck_ok: np.ndarray) -> None:
+    """:meth:`companion.procedure.LandingProcedure.update_deck_mean` at B = 1 in floats (the
+    same operations)."""
+    if not bool(np.ravel(deck_ok)[0]):
+        return
+    px, py, pz = np.ravel(np.asarray(pad_pos_ned_m, dtype=float)).tolist()
+    ds = -pz - proc.p.pad_above_deck_m
+    dm = float(proc.deck_mean[0])
+    new = math.isnan(dm)
+    d = t - (t if new else float(proc.deck_mean_t[0]))
+    d = d if (d != d or d >= 0.0) else 0.0  # np.clip(d, 0, 1)
+    dt = d if (d != d or d <= 1.0) else 1.0
+    x = dt / proc.p.deck_mean_time_constant_s
+    gain = x if (x != x or x < 1.0) else 1.0  # np.minimum(1.0, x)
+    proc.deck_mean[0] = ds if new else dm + (ds - dm) * gain
+    proc.deck_mean_t[0] = t
+    proc.pad_xy[0, 0] = px
+    proc.pad_xy[0, 1] = py
+
+
 __all__ = ["PHASES", "_CLIMBING", "_CODE", "_DESCEND", "_HOLD", "_LIVE", "_PREFLIGHT_TRANSFER_OFF",
-           "_TOUCHDOWN", "_TRACKING", "_descent_one", "_mask", "_quintic_one"]
+           "_TOUCHDOWN", "_TRACKING", "_deck_mean_one", "_descent_one", "_mask", "_quintic_one"]

@@ -107,6 +107,40 @@ class LandingProfile:
     health_period_s: float = param("s", default=5.0, gt=0.0, doc="period of the NAMED_VALUE_INT rx_bad health message and of the run.json counters (wall)")
     rx_budget_ms: float = param("ms", default=5.0, gt=0.0, le=1000.0, doc="longest time one loop iteration spends reading input before it ticks (a flood cannot stall the loop)")
 
+    # --- relative-state estimation (companion/control/estimator.py, docs/control.md; off: the paper's raw e) ---
+    relative_estimator: bool = param("-", default=False, doc="the laws fly on steady-state Kalman estimates of the vehicle and the deck (true) or on the raw telemetry and deck data (false, the paper's)")
+    estimator_vertical: tuple[float, float, float, float, float, float] = param(
+        "m, m/s, m^2/s, m^2/s^3, m^2/s^3, m^2/s^5", default=(0.02, 0.02, 3.4e-3, 0.05, 8e-4, 0.01), ge=0.0, length=6,
+        doc="vertical channel: reported position and velocity sigmas, then the intensities driving position, velocity, velocity bias and acceleration disturbance")
+    estimator_lateral: tuple[float, float, float, float, float, float] = param(
+        "m, m/s, m^2/s, m^2/s^3, m^2/s^3, m^2/s^5", default=(0.047, 0.047, 8e-3, 0.2, 5e-5, 0.01), ge=0.0, length=6,
+        doc="north and east channels: as estimator_vertical")
+    estimator_deck: tuple[float, float, float] = param(
+        "m, m/s, m^2/s^5", default=(0.047, 0.047, 1.0), ge=0.0, length=3,
+        doc="deck filter: the pad height and rate sigmas (E / 3) and the intensity of the heave's jerk")
+    estimator_reset_m: float = param("m", default=0.5, gt=0.0, doc="a pad height this far from the deck filter's prediction restarts it (the frozen / live pad switch)")
+
+    # --- the touchdown moment (companion/control/touchdown.py, predictor.py, docs/control.md; sink: the paper's eq. 33 + steady sink) ---
+    touchdown_rule: str = param("-", default="sink", choices=("sink", "predicted"), doc="sink: eq. 33 then the steady sink at final_sink_rate_m_s; predicted: hold at the top of the contact zone and commit a slow sink when the predicted closing speed at contact is smallest")
+    touchdown_sink_rate_m_s: float = param("m/s", default=0.03, gt=0.0, doc="predicted: the sink rate after the commit")
+    touchdown_max_wait_s: float = param("s", default=8.0, ge=0.0, doc="predicted: longest wait in the hold; then commit if the predicted closing speed is at most touchdown_max_closing_m_s, else wave off")
+    touchdown_window_s: float = param("s", default=2.0, ge=0.0, doc="predicted: how far ahead the commit times are compared")
+    touchdown_tolerance_m_s: float = param("m/s", default=0.005, ge=0.0, doc="predicted: commit when the closing speed now is within this of the smallest in the window")
+    touchdown_max_closing_m_s: float = param("m/s", default=0.12, gt=0.0, doc="predicted: at the end of the wait, the largest predicted closing speed still committed")
+    touchdown_press_after_s: float = param("s", default=1.0, ge=0.0, doc="predicted: this long after the predicted contact the sink speeds up to final_sink_rate_m_s (the pad holds the vehicle; the contact detector's push builds)")
+    touchdown_press_margin_m: float = param("m", default=0.02, ge=0.0, doc="predicted: the sink speeds up as soon as the estimated height above the deck is within this of pad_above_deck_m + the gear's height")
+    touchdown_contact_spread_s: float = param("s", default=0.0, ge=0.0, doc="predicted: the closing speed of a commit is the worst over the contact time +- this (a quiescent deck wins over a lucky instant)")
+    deck_predictor: tuple[float, float, float] = param("s, -, s", default=(0.2, 8.0, 40.0), gt=0.0, length=3, doc="deck heave predictor: sample (bin) time, autoregression order, history kept")
+
+    # --- the ship underway (issue 13: companion/deck_source.py, docs/mavlink.md "Deck sources", docs/safety.md) ---
+    deck_source: str = param("-", default="odometry", choices=("odometry", "beacon", "auto"), doc="where the deck comes from: odometry (the ship's ODOMETRY, our contract), beacon (its GLOBAL_POSITION_INT + ATTITUDE, FOLLOW_TARGET's acceleration, in the local frame of the autopilot's GPS_GLOBAL_ORIGIN), auto (the first that gives a valid sample)")
+    odometry_accel_filter_s: float = param("s", default=0.0, ge=0.0, le=2.0, doc="ODOMETRY carries no acceleration: > 0 estimates the pad's horizontal acceleration from its velocity, low-passed with this time constant, and feeds it forward in the lateral law as the beacon's FOLLOW_TARGET acceleration is (0: none, the paper's)")
+    deck_max_roll_deg: float = param("deg", default=0.0, ge=0.0, lt=90.0, doc="deck limit: no descent (and a wave-off during one) while the deck's roll exceeds this (0: no limit)")
+    deck_max_pitch_deg: float = param("deg", default=0.0, ge=0.0, lt=90.0, doc="deck limit: as deck_max_roll_deg for the deck's pitch (0: no limit)")
+    deck_limit_window_s: float = param("s", default=10.0, gt=0.0, le=60.0, doc="deck limits: the roll and pitch compared are the largest over this window (the deck's motion, not one instant)")
+    align_heading_rate_deg_s: float = param("deg/s", default=0.0, ge=0.0, le=90.0, doc="before the descent (CLIMB, TRACK) the held heading turns toward the ship's (the deck's yaw) at most this fast, and stays from the descent on (0: the heading held at the start, the paper's)")
+    home_on_pad_period_s: float = param("s", default=0.0, ge=0.0, doc="PX4: move the autopilot's home onto the pad (MAV_CMD_DO_SET_HOME) this often while the companion flies, so its own Return goes to the ship (0: never)")
+
     def validate(self) -> str | None:
         if self.final_height_m >= self.hover_height_m:
             return (f"key final_height_m: expected a number below hover_height_m = {self.hover_height_m:g} (m), "

@@ -19,7 +19,11 @@ Wave-off rules (flight phases CLIMB, TRACK, DESCEND): the deck data go stale
 non-finite or implausible sample, stale attitude); during the descent, once the attraction time
 of eq. 28 has passed, the error stays outside the certified ellipsoid ``P_noise`` by more than
 the margin (``V > 1 + wave_off_v_margin``) for ``wave_off_persist_s``; no contact
-``descent_timeout_s`` after the end of the sigmoid. A wave-off climbs to the safe height on the
+``descent_timeout_s`` after the end of the sigmoid (plus the time waited in the hold of the
+touchdown rule, ``touchdown_rule: predicted``); that rule finding no touchdown window within
+``touchdown_max_wait_s`` (``docs/control.md``); the deck's largest roll or pitch over
+``deck_limit_window_s`` above the profile's deck limits (``deck_max_roll_deg``,
+``deck_max_pitch_deg``; at t0: no descent, during one: a wave-off). A wave-off climbs to the safe height on the
 vehicle's own state; it then retries (CLIMB) while attempts remain and the deck is fresh, or
 holds (HOLD) otherwise. Losing the offboard mode or the arming in flight ends the companion's
 command (FAILED): someone else (pilot, ground station, the autopilot's failsafe) has the vehicle.
@@ -144,6 +148,15 @@ class Inputs:
     """LINK_LOST: telemetry time since the link came back."""
     lost_wall_s: float = 0.0
     """LINK_LOST: wall time since the outage was declared."""
+    touchdown_wait_s: float = 0.0
+    """DESCEND, ``touchdown_rule: predicted``: time waited in the hold for a touchdown window
+    (the descent's timeout counts it out)."""
+    touchdown_missed: bool = False
+    """DESCEND: the wait ended without a window (:mod:`companion.control.touchdown`): wave off."""
+    deck_over_limits: str = ""
+    """Non-empty: the deck's roll or pitch is above the profile's deck limits (the reason,
+    :func:`companion.deck_source.deck_limits_reason`): no descent (TRACK waves off at t0), and a
+    descent waves off."""
 
 
 def transition(phase: Phase, inp: Inputs, profile: LandingProfile) -> tuple[Phase, str]:
@@ -224,6 +237,8 @@ def transition(phase: Phase, inp: Inputs, profile: LandingProfile) -> tuple[Phas
         return stay
 
     if phase is Phase.TRACK:
+        if inp.track_time_s >= inp.track_duration_s and inp.deck_over_limits:
+            return Phase.WAVE_OFF, f"deck limits: {inp.deck_over_limits}: no descent"
         if inp.track_time_s >= inp.track_duration_s:
             return Phase.DESCEND, f"descent starts (t0 = {inp.track_duration_s:g} s)"
         return stay
@@ -234,7 +249,11 @@ def transition(phase: Phase, inp: Inputs, profile: LandingProfile) -> tuple[Phas
         if inp.attracted and inp.v_excess_s >= p.wave_off_persist_s:
             return Phase.WAVE_OFF, (f"error left the certified ellipsoid: V = {inp.v_noise:.2f} > "
                                     f"{1.0 + p.wave_off_v_margin:g} for {inp.v_excess_s:.2f} s")
-        if inp.track_time_s > inp.track_duration_s + p.descent_duration_s + p.descent_timeout_s:
+        if inp.touchdown_missed:
+            return Phase.WAVE_OFF, f"no touchdown window within {p.touchdown_max_wait_s:g} s"
+        if inp.deck_over_limits:
+            return Phase.WAVE_OFF, f"deck limits: {inp.deck_over_limits}"
+        if inp.track_time_s > inp.track_duration_s + p.descent_duration_s + p.descent_timeout_s + inp.touchdown_wait_s:
             return Phase.WAVE_OFF, "no contact at the end of the descent"
         return stay
 

@@ -200,3 +200,101 @@ def write_gain_file(path: str | Path, doc: GainDocument, prov: Mapping[str, Any]
     tmp.write_text(text, encoding="utf-8")
     tmp.replace(out)
     return out
+
+
+# -- schema 2: the heave law with integral action (gains/integral.py) --------------------------
+
+SCHEMA_INTEGRAL = "shipdeck-gains/2"
+"""Schema id of a gain file with integral action: ``K`` stays ``(K_1, K_2)``, ``K_integral`` is
+``K_3`` and the three ``P`` are 3x3 (the augmented state ``(e_1, e_2, z - z*)``); the loader
+accepts majors 1 and 2 (a major-1 file flies the paper's law)."""
+
+
+def integral_mapping(res: Any, *, delta_ship_m_s2: float, delta_wind_m_s2: float, u_max_m_s2: float,
+                     noise_bound: tuple[float, float], mass_kg: float, sea_state: int | None,
+                     wind_kt: float | None, phase_budget_rad: float, notes: str,
+                     prov: Mapping[str, Any]) -> dict[str, Any]:
+    """The YAML mapping of a schema-2 gain file for a :class:`gains.integral.IntegralResult`
+    (every certificate re-checked in numpy first, as the loader will)."""
+    k3 = np.asarray(res.k, dtype=float).ravel()
+    ds = ellipsoid.augmented_disturbances(delta_ship_m_s2, delta_wind_m_s2)
+    cols = ds + [ellipsoid.augmented_noise_input_matrix(k3, noise_bound)]
+    a, b = ellipsoid.A_AUG, ellipsoid.B_AUG
+    checks = {
+        "P_nominal": ellipsoid.check_certificate(k3, res.nominal.p, ds, res.nominal.taus, u_max=res.u_fb_m_s2, a=a, b=b),
+        "P_noise": ellipsoid.check_certificate(k3, res.noise.p, cols, res.noise.taus, a=a, b=b),
+        "P_noise_tight": ellipsoid.check_certificate(k3, res.noise_tight.p, cols, res.noise_tight.taus, a=a, b=b),
+    }
+    for name, c in checks.items():
+        if not c.ok:
+            raise SynthesisError(f"{name} does not pass the numpy re-check: {c.describe_failure()}")
+    pn, pz, pt = (np.asarray(x.p, dtype=float) for x in (res.nominal, res.noise, res.noise_tight))
+    cands = {"P_noise": pz, "P_noise_tight": pt}
+    e1_name = min(cands, key=lambda n: cands[n][0, 0])
+    e2_name = min(cands, key=lambda n: cands[n][1, 1])
+    e1 = math.sqrt(float(cands[e1_name][0, 0]))
+    e2 = math.sqrt(float(cands[e2_name][1, 1]))
+    design: dict[str, Any] = {
+        "objective": "integral",
+        "alpha": float(res.alpha),
+        "tau": _floats(res.nominal.taus),
+        "tau_noise": _floats(res.noise.taus),
+        "tau_noise_tight": _floats(res.noise_tight.taus),
+        "delta_ship_m_s2": _clean(delta_ship_m_s2),
+        "delta_wind_m_s2": _clean(delta_wind_m_s2),
+        "u_max_m_s2": _clean(u_max_m_s2),
+        "control_bound": "nominal",
+        "noise_bound": [_clean(v) for v in noise_bound],
+        "sea_state": sea_state,
+        "wind_kt": None if wind_kt is None else float(wind_kt),
+        "wind_m_s": None if wind_kt is None else float(wind_kt) * KNOT_M_S,
+        "integral_limit_m_s2": float(res.integral_limit_m_s2),
+        "u_feedback_m_s2": float(res.u_fb_m_s2),
+        "noise_command_m_s2": float(res.noise_command_m_s2),
+        "control_rate_hz": float(res.control_rate_hz),
+        "command_delay_s": float(res.command_delay_s),
+        "phase_budget_rad": float(phase_budget_rad),
+        "bandwidth_rad_s": float(res.bandwidth_rad_s),
+        "discrete_spectral_radius": float(res.discrete_spectral_radius),
+    }
+    if notes:
+        design["notes"] = notes
+    eig = np.linalg.eigvals(ellipsoid.closed_loop(k3, a, b))
+    return {
+        "schema": SCHEMA_INTEGRAL,
+        "design": design,
+        "K": _floats(k3[:2]),
+        "K_integral": float(k3[2]),
+        "closed_loop_eigenvalues": [[float(z.real), float(z.imag)] for z in sorted(eig, key=lambda z: z.real)],
+        "P_nominal": _mat(pn),
+        "P_noise": _mat(pz),
+        "P_noise_tight": _mat(pt),
+        "bounds": {
+            "e1_max_m": e1, "e2_max_m_s": e2, "impulse_bound_n_s": float(mass_kg) * e2, "mass_kg": float(mass_kg),
+            "from": {"e1_max_m": e1_name, "e2_max_m_s": e2_name},
+            "paper_form": {"e1_max_m": math.sqrt(float(pz[0, 0])), "e2_max_m_s": math.sqrt(float(pz[1, 1])),
+                           "impulse_bound_n_s": float(mass_kg) * math.sqrt(float(pz[1, 1]))},
+            "nominal": {"e1_max_m": math.sqrt(float(pn[0, 0])), "e2_max_m_s": math.sqrt(float(pn[1, 1]))},
+        },
+        "provenance": dict(prov),
+    }
+
+
+_HEADER_INTEGRAL = """\
+# Invariant-ellipsoid heave gains WITH INTEGRAL ACTION for the ship-deck landing companion.
+# Written by synth-gains (tools/synth_gains.py); format: docs/gain-file.md ("Schema 2").
+# u_eq = K e + K_integral z, z_dot = e1; ellipsoids {x : x^T P^-1 x <= 1} of x = (e1, e2, z - z*).
+# The companion re-checks every certificate below when it loads this file.
+"""
+
+
+def write_mapping(path: str | Path, mapping: Mapping[str, Any]) -> Path:
+    """Write an already checked mapping (schema 1 or 2) as YAML to ``path``."""
+    header = _HEADER_INTEGRAL if mapping.get("schema") == SCHEMA_INTEGRAL else _HEADER
+    text = header + yaml.safe_dump(dict(mapping), sort_keys=False, default_flow_style=None, width=100)
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(out.suffix + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    tmp.replace(out)
+    return out

@@ -21,6 +21,7 @@ from typing import Any
 from companion.constants import KNOT_M_S
 from companion.errors import ConfigError, LinkError
 from sitl_bridge.record import RecordError
+from sitl_bridge.ship import add_ship_arguments, ship_world_fields
 
 log = logging.getLogger("sitl_bridge")
 
@@ -92,6 +93,13 @@ def _systems(text: str) -> tuple[int, ...]:
     return ids
 
 
+def _pair(text: str) -> tuple[float, float]:
+    parts = text.split(",")
+    if len(parts) != 2 or any(_float(p) <= 0.0 for p in parts):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected two numbers > 0, HEIGHT_M,SPEED_M_S")
+    return _float(parts[0]), _float(parts[1])
+
+
 def _triple(text: str) -> tuple[float, float, float]:
     parts = text.split(",")
     if len(parts) != 3:
@@ -122,7 +130,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "thrust mapping, failsafes")
     g.add_argument("--url", default="udpout:127.0.0.1:14540",
                    help="MAVLink link: udpout:HOST:PORT sends to the companion (PX4 SITL's offboard "
-                        "port 14540), udpin:HOST:PORT binds and answers the peers it hears")
+                        "port 14540), udpin:HOST:PORT binds and answers the peers it hears; a serial "
+                        "port /dev/PATH,BAUD (a pseudo-terminal too), tcp:HOST:PORT connects, "
+                        "tcpin:HOST:PORT listens (docs/mavlink.md, \"Links\")")
     g.add_argument("--ship-url", default=None,
                    help="a separate link for the ship system (default: the ship shares --url)")
     g.add_argument("--gcs-url", default=None,
@@ -169,6 +179,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="where the wind comes from, clockwise from north (deg)")
     w.add_argument("--deck", choices=("sines", "stochastic"), default="sines",
                    help="deck heave: the sum of sines of eq. 32, or the stochastic deck (IV.D)")
+    add_ship_arguments(w, _float)  # --ship, --ship-speed-kn, ... (sitl_bridge/ship.py)
     w.add_argument("--start", choices=("airborne", "landed"), default="airborne",
                    help="airborne: armed, hovering at --initial-pos in the hold mode; landed: "
                         "disarmed on the pad")
@@ -178,6 +189,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the autopilot's EKF-like estimator error on LOCAL_POSITION_NED and "
                         "ATTITUDE_QUATERNION (sitl_bridge.estimator_error defaults); off: the truth "
                         "plus white noise")
+    w.add_argument("--deck-noise", type=_pair, default=None, metavar="HEIGHT_M,SPEED_M_S",
+                   help="bound E of the deck's height and vertical-speed measurement noise (drawn with "
+                        "sigma E/3, clipped at E; sitl_bridge.noise) [the paper's 0.141,0.141]")
+    w.add_argument("--hover-thrust-error", type=float, default=None, metavar="FRACTION",
+                   help="the persona's hover parameter (MPC_THR_HOVER / MOT_THST_HOVER) is the true hover thrust "
+                        "times 1 + FRACTION, as on a real aircraft (the true value in the record's metadata) [0]")
+    w.add_argument("--hover-thrust-error-sd", type=float, default=None, metavar="SD",
+                   help="draw the hover-thrust error from N(0, SD^2) with --seed (clipped to +-0.5) [off]")
     f = p.add_argument_group(
         "link faults (docs/safety.md; times are simulation time, deterministic in lockstep)")
     f.add_argument("--faults", default=None, metavar="FILE.yaml",
@@ -265,13 +284,16 @@ def build(args: argparse.Namespace, links: dict[str, Any] | None = None) -> tupl
     kw: dict[str, Any] = {}
     if args.wind_kt is not None:
         kw["wind_mean_m_s"] = args.wind_kt * KNOT_M_S
+    if getattr(args, "deck_noise", None) is not None:
+        kw["noise_bound"] = tuple(args.deck_noise)
     try:
         wcfg = WorldConfig(vehicle=vehicle, physics_rate_hz=args.physics_rate_hz, sea=sea,
                            deck_mode=args.deck, wind_direction_from_rad=math.radians(args.wind_from_deg),
                            initial_pos_ned_m=tuple(args.initial_pos),
                            start="hover" if args.start == "airborne" else "landed",
                            seed=args.seed, estimator_error=estimator_error_preset(
-                               getattr(args, "estimator_error", "off")), **kw)
+                               getattr(args, "estimator_error", "off")),
+                           **ship_world_fields(args), **kw)
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     steps = 1e6 / args.physics_rate_hz
@@ -291,6 +313,7 @@ def build(args: argparse.Namespace, links: dict[str, Any] | None = None) -> tupl
                        lockstep_timeout_s=args.lockstep_timeout, duration_s=args.duration)
     world = World(wcfg)
     plant = WorldPlant(world, outer_rate_hz=args.outer_rate_hz)
+    args.hover_thrust_error_used = hover_thrust_error(args)
     recorder = _make_recorder(args.record, world, scfg, args) if args.record else None
     if not plan.empty:
         if links is None:
@@ -307,7 +330,40 @@ def build(args: argparse.Namespace, links: dict[str, Any] | None = None) -> tupl
     server = SitlServer(scfg, plant, vehicle, clock=SimClock(ccfg), links=links, recorder=recorder)
     if key is not None:
         server.setup_signing(key, allow_unsigned=make_allow_unsigned_callback(PX4_UNSIGNED_ALLOWED))
+    if args.hover_thrust_error_used != 0.0:
+        store = server.persona.params
+        name = HOVER_PARAMS[scfg.autopilot.value]
+        want = vehicle.hover_thrust_norm * (1.0 + args.hover_thrust_error_used)
+        if not store.set(name, want):
+            raise ConfigError(f"--hover-thrust-error {args.hover_thrust_error_used:g}: {name} = {want:.3f} is out of "
+                              f"range ({store.spec(name).minimum:g} to {store.spec(name).maximum:g})")
+        log.info("%s = %.4f, the true hover thrust %.4f (error %+.1f %%)", name, want, vehicle.hover_thrust_norm,
+                 100 * args.hover_thrust_error_used)
     return server, world
+
+
+HOVER_PARAMS = {"px4": "MPC_THR_HOVER", "ardupilot": "MOT_THST_HOVER"}
+"""The hover-thrust parameter of each persona."""
+
+
+def hover_thrust_error(args: argparse.Namespace) -> float:
+    """The hover-thrust error of ``--hover-thrust-error`` or, seeded, ``--hover-thrust-error-sd``."""
+    fixed = getattr(args, "hover_thrust_error", None)
+    sd = getattr(args, "hover_thrust_error_sd", None)
+    if fixed is not None and sd is not None:
+        raise ConfigError("--hover-thrust-error and --hover-thrust-error-sd: expected one of them, not both")
+    if fixed is not None:
+        if not (math.isfinite(fixed) and -0.5 <= fixed <= 0.5):
+            raise ConfigError(f"--hover-thrust-error {fixed!r}: expected a fraction in -0.5..0.5")
+        return float(fixed)
+    if sd is not None:
+        if not (math.isfinite(sd) and 0.0 <= sd <= 0.5):
+            raise ConfigError(f"--hover-thrust-error-sd {sd!r}: expected 0..0.5")
+        import numpy as np
+
+        draw = float(np.random.default_rng([int(args.seed), 0x4807]).normal()) * sd
+        return min(max(draw, -0.5), 0.5)
+    return 0.0
 
 
 def fault_plan(args: argparse.Namespace) -> Any:
@@ -372,7 +428,11 @@ def _make_recorder(path: str, world: Any, scfg: Any, args: argparse.Namespace) -
     meta = {"sitl_bridge": {"autopilot": scfg.autopilot.value, "sysid": scfg.sysid,
                             "ship_sysid": scfg.ship_sysid, "url": scfg.url, "ship_url": scfg.ship_url,
                             "clock": args.clock, "speedup": args.speedup, "seed": args.seed,
-                            "sea_state": str(args.sea_state), "argv": sys.argv[1:]}}
+                            "sea_state": str(args.sea_state), "argv": sys.argv[1:],
+                            "hover_thrust_true": float(world.config.vehicle.hover_thrust_norm),
+                            "hover_thrust_error": float(getattr(args, "hover_thrust_error_used", 0.0)),
+                            "hover_thrust_param": float(world.config.vehicle.hover_thrust_norm)
+                            * (1.0 + float(getattr(args, "hover_thrust_error_used", 0.0)))}}
     rec = GroundTruthRecorder(path, world, metadata=meta)
     return ServerRecord(rec, 1.0 / args.autopilot_rate_hz)
 

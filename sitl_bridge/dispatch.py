@@ -16,6 +16,8 @@ import math
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+
 from companion.mav import mavlink2
 from sitl_bridge.endpoint import DispatchHost
 from sitl_bridge.links import Link
@@ -211,6 +213,24 @@ class Dispatcher:
             after()
         s.mark_dirty()
 
+    def gcs_command(self, msg: Any, answer: MavSystem | None) -> bool:
+        """A COMMAND_LONG from the ground-station link (:mod:`sitl_bridge.gcs`): handled as on
+        the companion's link when it targets the autopilot, the COMMAND_ACK on ``answer`` (the
+        autopilot on the ground station's link); False if it is not for the autopilot."""
+        if not self.for_autopilot(int(msg.target_system), int(msg.target_component)) or \
+                int(msg.target_system) == 0:
+            return False
+        params = [float(v) for v in (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5,
+                                     msg.param6, msg.param7)]
+        command = int(msg.command)
+        self.counters.add(f"gcs_cmd_{command}")
+        result, after = self._autopilot_command(command, params)
+        self._ack(answer, command, result, (msg.get_srcSystem(), msg.get_srcComponent()))
+        if after is not None:
+            after()
+        self.server.mark_dirty()
+        return True
+
     def _ack(self, sysm: MavSystem | None, command: int, result: int,
              requester: tuple[int, int]) -> None:
         if sysm is None:
@@ -232,6 +252,8 @@ class Dispatcher:
             return persona.command_land(now, s.vehicle_view()), None
         if command == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             return persona.command_return(now, s.vehicle_view()), None
+        if command == M.MAV_CMD_NAV_TAKEOFF:  # param7: the height (m above the take-off point)
+            return persona.command_takeoff(p[6], now, s.vehicle_view()), None
         if command == M.MAV_CMD_SET_MESSAGE_INTERVAL:
             return self.set_message_interval(s.ap, p[0], p[1]), None
         if command == M.MAV_CMD_GET_MESSAGE_INTERVAL:
@@ -242,7 +264,30 @@ class Dispatcher:
             return MAV_RESULT_ACCEPTED, tm.send_autopilot_version
         if command == M.MAV_CMD_GET_HOME_POSITION:
             return MAV_RESULT_ACCEPTED, tm.send_home_position
+        if command == M.MAV_CMD_DO_SET_HOME:
+            return self._set_home(p), None
         return MAV_RESULT_UNSUPPORTED, None
+
+    def _set_home(self, p: list[float]) -> int:
+        """MAV_CMD_DO_SET_HOME (both stacks, docs/safety.md): param1 1 the current position, else
+        param5-7 WGS-84 latitude, longitude (deg), altitude (m AMSL) in the local frame of the
+        origin (PX4 HomePosition::setManually: the origin stays); non-finite: DENIED. The home is
+        the persona's Return target and HOME_POSITION's."""
+        from companion.frames import ned_from_geodetic
+
+        s = self.server
+        if math.isfinite(p[0]) and p[0] > 0.5:
+            home = np.array(s.vehicle_view().pos_ned_m, dtype=float)
+        elif all(math.isfinite(v) for v in p[4:7]) and abs(p[4]) <= 90.0 and abs(p[5]) <= 180.0:
+            cfg = s.config
+            home = np.asarray(ned_from_geodetic(p[4], p[5], p[6], cfg.home_lat_deg, cfg.home_lon_deg,
+                                                cfg.home_alt_m), dtype=float).reshape(3)
+        else:
+            return MAV_RESULT_DENIED
+        s.home_ned_m = home
+        s.persona.home_ned_m = home.copy()
+        self.counters.add("home_set")
+        return MAV_RESULT_ACCEPTED
 
     def _ship_command(self, command: int, p: list[float]) -> int:
         s = self.server

@@ -17,9 +17,9 @@ import numpy as np
 
 from companion.errors import ConfigError
 from sitl_bridge.health import Counters
-from sitl_bridge.links import UdpUrl
 from sitl_bridge.personas import AutopilotType, Persona, VehicleView
 from sitl_bridge.plant import Plant
+from sitl_bridge.stream import check_link_url
 from sitl_bridge.systems import MavSystem
 
 
@@ -67,11 +67,11 @@ class ServerConfig:
         if not (math.isfinite(self.autopilot_rate_hz) and 1 <= self.autopilot_rate_hz <= 1000):
             raise ConfigError(f"autopilot rate {self.autopilot_rate_hz!r}: expected a number in "
                               "1..1000 (Hz)")
-        UdpUrl.parse(self.url)
+        check_link_url(self.url)  # UDP, serial or TCP (sitl_bridge.stream)
         if self.ship_url is not None:
-            UdpUrl.parse(self.ship_url)
+            check_link_url(self.ship_url)
         if self.gcs_url is not None:
-            UdpUrl.parse(self.gcs_url)
+            check_link_url(self.gcs_url)
 
 
 class SetpointClock(Protocol):

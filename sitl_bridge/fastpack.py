@@ -28,7 +28,7 @@ from companion.mav import mavlink2
 M = mavlink2
 
 __all__ = ["ATTITUDE", "ATTITUDE_QUATERNION", "ATTITUDE_TARGET", "EXTENDED_SYS_STATE",
-           "FramePacker", "HEARTBEAT", "LOCAL_POSITION_NED", "ODOMETRY", "SYS_STATUS",
+           "FramePacker", "GLOBAL_POSITION_INT", "HEARTBEAT", "LOCAL_POSITION_NED", "ODOMETRY", "SYS_STATUS",
            "TIMESYNC", "fast_ok", "send_fast"]
 
 _HEADER = struct.Struct("<BBBBBBBHB")
@@ -108,3 +108,5 @@ EXTENDED_SYS_STATE = FramePacker(M.MAVLink_extended_sys_state_message)
 SYS_STATUS = FramePacker(M.MAVLink_sys_status_message)
 """present, enabled, health, load, voltage_battery, current_battery, drop_rate_comm,
 errors_comm, errors_count1..4, battery_remaining, present/enabled/health_extended."""
+GLOBAL_POSITION_INT = FramePacker(M.MAVLink_global_position_int_message)
+"""time_boot_ms, lat, lon, alt, relative_alt, vx, vy, vz, hdg."""

@@ -24,9 +24,12 @@ ground-station link"):
     RADIO_STATUS and ADSB_VEHICLE are not forwarded;
 
 * what the ground station sends is routed the same way to the companion's link (so ArduPilot
-  forwards the ground station's HEARTBEAT, sysid 255, to the companion; PX4 does not), and is
-  otherwise not acted on: the simulated autopilot answers commands and parameter requests on the
-  companion's link only (counted ``gcs_rx_not_handled``).
+  forwards the ground station's HEARTBEAT, sysid 255, to the companion; PX4 does not; a
+  COMMAND_LONG addressed to the companion, component 191, reaches it on both). A COMMAND_LONG
+  addressed to the autopilot itself (arm, mode, MAV_CMD_NAV_TAKEOFF between sorties) is
+  handled as on the companion's link and answered here (``gcs_rx_commands``); everything else
+  is not acted on (parameter requests are answered on the companion's link only; counted
+  ``gcs_rx_not_handled``).
 
 The link's counters are its own (``gcs_*`` in :attr:`sitl_bridge.server.SitlServer.stats`): what
 the ground station sends never counts as the companion's rejected input (``rx_bad``).
@@ -49,9 +52,10 @@ from sitl_bridge.decode import FrameDecoder
 from sitl_bridge.dispatch import Dispatcher
 from sitl_bridge.endpoint import EndpointState, ServerConfig
 from sitl_bridge.health import Counters
-from sitl_bridge.links import Link, UdpLink
+from sitl_bridge.links import Link
 from sitl_bridge.personas import AutopilotType, Persona, VehicleView
 from sitl_bridge.plant import Plant
+from sitl_bridge.stream import link_for_url
 from sitl_bridge.systems import MavSystem
 from sitl_bridge.telemetry import Telemetry
 
@@ -213,6 +217,9 @@ class GcsLink:
         self.ap: MavSystem | None = None
         self._telemetry: Telemetry | None = None
         self._logged_peer = False
+        self.dispatcher: Dispatcher | None = None
+        """Commands the ground station addresses to the autopilot (arm, mode, take-off) are
+        handled by it, answered on this link (:meth:`Dispatcher.gcs_command`)."""
 
     @classmethod
     def create(cls, server: EndpointState, link: Link | None, companion_link: Link,
@@ -222,8 +229,9 @@ class GcsLink:
         routed to it through ``dispatcher.forward``."""
         url = server.config.gcs_url
         if link is None and url is not None:
-            link = UdpLink(url, name="gcs")
+            link = link_for_url(url, name="gcs")  # UDP, serial or TCP
         gcs = cls(server, link, companion_link)
+        gcs.dispatcher = dispatcher
         dispatcher.forward = gcs.from_companion if link is not None else None
         return gcs
 
@@ -338,6 +346,9 @@ class GcsLink:
         c.add("rx_messages")
         if msg.get_msgId() == M.MAVLINK_MSG_ID_HEARTBEAT:
             c.add("rx_heartbeats")
+        elif (msg.get_msgId() == M.MAVLINK_MSG_ID_COMMAND_LONG and self.dispatcher is not None
+              and self.dispatcher.gcs_command(msg, self.ap)):
+            c.add("rx_commands")
         else:
             c.add("rx_not_handled")
         if r.forward_to("gcs", msg):

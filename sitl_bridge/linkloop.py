@@ -4,7 +4,9 @@
 thread or a signal handler, ends a ``select()`` at once) and runs the wait loop: poll the inputs,
 service the links, sleep in ``select()`` until the next link event or the deadline, and spin
 the last :data:`SPIN_S` before a telemetry instant. The stop flag, the wall clock and the input
-poll are passed in: nothing here imports :mod:`sitl_bridge.server`.
+poll are passed in: nothing here imports :mod:`sitl_bridge.server`. A link with ``filenos()`` (a
+TCP server: its listening socket and its clients) is asked for its descriptors at every turn; a
+link with ``tx_pending()`` true (bytes the kernel has not taken yet) is polled every millisecond.
 """
 
 from __future__ import annotations
@@ -19,6 +21,10 @@ from sitl_bridge.links import Link
 
 SPIN_S = 0.0003
 """In a paced wait the last 0.3 ms before a telemetry instant are spun, not slept."""
+
+def _false() -> bool:
+    return False
+
 
 Poll = Callable[[Sequence[Link], "float | None", "Callable[[], bool] | None"], None]
 """``poll(links, deadline_wall_s, stop)``: read and handle inputs (:meth:`InputPump.poll`)."""
@@ -60,12 +66,11 @@ class LinkWaiter:
         """Read inputs until ``deadline_wall_s``, or, with ``done`` (lockstep), until ``done()``
         after a datagram: the inputs after the one that releases are left for the next wait."""
         lockstep = done is not None
-        maybe = [lk.fileno() for lk in links]
-        pollable = all(f is not None for f in maybe)  # a link without a socket is polled at 1 kHz
-        fds: list[int] = [f for f in maybe if f is not None]
-        if self._wake_r is not None:
-            fds.append(self._wake_r.fileno())
+        fds, pollable = self._fds(links)
+        dynamic = any(hasattr(lk, "filenos") for lk in links)  # a TCP server gains clients
         while not self._stop.is_set():
+            if dynamic:
+                fds, pollable = self._fds(links)
             self._poll(links, None if lockstep else deadline_wall_s, done)
             if done is not None and done():
                 return
@@ -82,8 +87,8 @@ class LinkWaiter:
                 if limit >= deadline_wall_s:
                     return
                 continue
-            if not pollable:
-                timeout = min(timeout, 0.001)
+            if not pollable or any(getattr(lk, "tx_pending", _false)() for lk in links):
+                timeout = min(timeout, 0.001)  # no descriptor, or bytes left to write
             if not lockstep and limit >= deadline_wall_s:
                 # wake SPIN_S early and spin to the deadline: the timer slack of select()
                 # (~0.1 ms) would otherwise land on every telemetry instant
@@ -97,6 +102,25 @@ class LinkWaiter:
                 ready = []
             if ready:
                 self._drain_wake()
+
+    def _fds(self, links: Sequence[Link]) -> tuple[list[int], bool]:
+        """The descriptors to wait on (a stream server's: its listening socket and clients),
+        and whether every link has one (a link without is polled at 1 kHz)."""
+        fds: list[int] = []
+        pollable = True
+        for lk in links:
+            many = getattr(lk, "filenos", None)
+            if many is not None:
+                fds.extend(many())
+                continue
+            fd = lk.fileno()
+            if fd is None:
+                pollable = False
+            else:
+                fds.append(fd)
+        if self._wake_r is not None:
+            fds.append(self._wake_r.fileno())
+        return fds, pollable
 
     def _drain_wake(self) -> None:
         if self._wake_r is None:

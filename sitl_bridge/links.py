@@ -1,4 +1,4 @@
-"""Transports of the simulator's MAVLink endpoint: datagram links.
+"""Transports of the simulator's MAVLink endpoint: datagram links (byte streams: :mod:`sitl_bridge.stream`).
 
 A :class:`Link` moves whole datagrams (one MAVLink frame each, as pymavlink and PX4 send them).
 :class:`UdpLink` is the real transport; wrappers (the fault injector of

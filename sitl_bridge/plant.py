@@ -33,6 +33,7 @@ class DeckSample:
     quality: int = 100
     pos_var_m2: float = math.nan
     vel_var_m2_s2: float = math.nan
+    accel_ned_m_s2: np.ndarray | None = None
 
 
 class Plant(Protocol):
@@ -73,8 +74,8 @@ class WorldPlant:
       demand changes, with ``dt`` the time since the last evaluation.
 
     The autopilot's estimate (:meth:`vehicle_view`) is ``World.measured_vehicle()``; the deck
-    sample is ``World.measured_deck()`` (a heave-only deck:
-    identity attitude, zero rates, covariance unknown, quality 100).
+    sample is ``World.measured_deck()`` (the deck's attitude and body rates: identity and zero
+    for the paper's heave-only deck; covariance unknown, quality 100).
     """
 
     def __init__(self, world: Any, outer_rate_hz: float = 50.0, outer_loops: Any = None) -> None:
@@ -111,7 +112,11 @@ class WorldPlant:
 
     def deck_sample(self) -> DeckSample:
         d = self.world.measured_deck()
-        return DeckSample(d.pad_pos_ned_m[0], d.pad_vel_ned_m_s[0], self._identity, np.zeros(3))
+        q = self._identity if getattr(d, "q_ned_to_deck", None) is None else d.q_ned_to_deck[0]
+        w = np.zeros(3) if getattr(d, "deck_omega_frd_rad_s", None) is None else d.deck_omega_frd_rad_s[0]
+        acc = getattr(d, "pad_accel_ned_m_s2", None)
+        return DeckSample(d.pad_pos_ned_m[0], d.pad_vel_ned_m_s[0], q, w,
+                          accel_ned_m_s2=None if acc is None else acc[0])
 
     def apply(self, demand: Demand, armed: bool) -> None:
         from sitl_bridge.flight_control import InnerSetpoint

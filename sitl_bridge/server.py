@@ -13,8 +13,8 @@ What the companion sees (``docs/mavlink.md`` is the contract):
 
 Modules, each replaceable (this one composes them and runs the loop):
 
-* :mod:`sitl_bridge.links`: :class:`Link` moves datagrams (:class:`UdpLink`; the fault
-  injector of :mod:`sitl_bridge.faults` wraps a Link);
+* :mod:`sitl_bridge.links`, :mod:`sitl_bridge.stream`: :class:`Link` moves datagrams (UDP, or
+  frames cut from a serial / TCP byte stream; :mod:`sitl_bridge.faults` wraps a Link);
 * :mod:`sitl_bridge.systems`: :class:`MavSystem` is one MAVLink system's encoder and stream
   table on a link (MAVLink 2 signing plugs in here);
 * :mod:`sitl_bridge.plant`: :class:`Plant` is the world and the autopilot's own controllers as
@@ -72,6 +72,7 @@ from sitl_bridge.links import Link, LinkHost, LinkWriter, UdpLink, UdpUrl
 from sitl_bridge.lockstep import ClockLinkHost, HoldSchedule, peek_setpoint
 from sitl_bridge.personas import AutopilotType, Persona, VehicleView, make_persona
 from sitl_bridge.plant import DeckSample, Plant, WorldPlant
+from sitl_bridge.stream import link_for_url
 from sitl_bridge.systems import (
     ARDUPILOT_DATA_STREAMS,
     ARDUPILOT_DEFAULT_RATES_HZ,
@@ -82,6 +83,7 @@ from sitl_bridge.systems import (
     STREAM_ORDER,
     MavSystem,
     Stream,
+    ship_rates_hz,
 )
 from sitl_bridge.telemetry import Telemetry
 
@@ -177,9 +179,9 @@ class SitlServer:
             self.links.pop("gcs", None)
             self.links.setdefault("ship", self.links["autopilot"])
         else:
-            ap_link = UdpLink(cfg.url, name="autopilot")
+            ap_link = link_for_url(cfg.url, name="autopilot")  # UDP, serial or TCP
             self.links = {"autopilot": ap_link,
-                          "ship": UdpLink(cfg.ship_url, name="ship") if cfg.ship_url else ap_link}
+                          "ship": link_for_url(cfg.ship_url, name="ship") if cfg.ship_url else ap_link}
         self.gcs = GcsLink.create(self, (self._links_given or {}).get("gcs"), self.links["autopilot"],
                                   self.dispatcher)
         try:
@@ -198,8 +200,7 @@ class SitlServer:
         defaults = PX4_DEFAULT_RATES_HZ if is_px4 else ARDUPILOT_DEFAULT_RATES_HZ
         self.ap = MavSystem(self.links["autopilot"], cfg.sysid, cfg.compid, defaults, STREAM_ORDER)
         self.ship = MavSystem(self.links["ship"], cfg.ship_sysid, cfg.ship_compid,
-                              {"HEARTBEAT": 1.0, "ODOMETRY": cfg.ship_odometry_rate_hz},
-                              SHIP_STREAMS)
+                              ship_rates_hz(cfg.ship_odometry_rate_hz, self.plant), SHIP_STREAMS)
         for link in self._unique_links():
             self._inputs.add_link(link, cfg.sysid, cfg.compid)
         self._frames_deferred = bool(getattr(self.links["autopilot"], "defers_frames", False))

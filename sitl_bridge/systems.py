@@ -34,26 +34,49 @@ MSG = {
     "LOCAL_POSITION_NED": M.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
     "AUTOPILOT_VERSION": M.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
     "HOME_POSITION": M.MAVLINK_MSG_ID_HOME_POSITION,
+    "GLOBAL_POSITION_INT": M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+    "GPS_GLOBAL_ORIGIN": M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN,
+    "FOLLOW_TARGET": M.MAVLINK_MSG_ID_FOLLOW_TARGET,
 }
 
 STREAM_ORDER = ("HEARTBEAT", "SYS_STATUS", "EXTENDED_SYS_STATE", "TIMESYNC", "ATTITUDE_TARGET",
-                "ATTITUDE", "ODOMETRY", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED")
+                "ATTITUDE", "ODOMETRY", "GPS_GLOBAL_ORIGIN", "GLOBAL_POSITION_INT",
+                "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED")
 """Autopilot streams in the order they are sent when due at the same step (LPN last)."""
 
-SHIP_STREAMS = ("HEARTBEAT", "ODOMETRY")
-"""The ship's streams (HEARTBEAT 1 Hz, the deck ODOMETRY at ``--ship-rate-hz``)."""
+SHIP_STREAMS = ("HEARTBEAT", "ODOMETRY", "GLOBAL_POSITION_INT", "ATTITUDE", "FOLLOW_TARGET")
+"""The ship's streams, in their order: HEARTBEAT 1 Hz, the deck ODOMETRY at ``--ship-rate-hz``,
+and the beacon (GLOBAL_POSITION_INT and ATTITUDE, as an ArduPilot beacon named by FOLL_SYSID
+streams them, and FOLLOW_TARGET) at :data:`SHIP_BEACON_RATES_HZ` when the ship is underway."""
+
+SHIP_BEACON_RATES_HZ = {"GLOBAL_POSITION_INT": 10.0, "ATTITUDE": 10.0, "FOLLOW_TARGET": 10.0}
+"""The ship beacon's default rates (a ship preset with a hull; off for the paper's deck).
+MAV_CMD_SET_MESSAGE_INTERVAL to the ship system changes them."""
 
 PX4_DEFAULT_RATES_HZ = {"HEARTBEAT": 1.0, "ATTITUDE": 100.0, "ATTITUDE_QUATERNION": 50.0,
                         "LOCAL_POSITION_NED": 30.0, "ODOMETRY": 30.0, "TIMESYNC": 10.0,
-                        "ATTITUDE_TARGET": 10.0, "EXTENDED_SYS_STATE": 5.0, "SYS_STATUS": 5.0}
-"""PX4's onboard-link defaults (flight-stacks.md) for the streams the simulator has."""
+                        "ATTITUDE_TARGET": 10.0, "EXTENDED_SYS_STATE": 5.0, "SYS_STATUS": 5.0,
+                        "GLOBAL_POSITION_INT": 50.0, "GPS_GLOBAL_ORIGIN": 1.0}
+"""PX4's onboard-link defaults (flight-stacks.md; PX4 src/modules/mavlink/mavlink_main.cpp,
+``streams_mode_onboard``: GLOBAL_POSITION_INT 50 Hz, GPS_GLOBAL_ORIGIN 1 Hz) for the streams the
+simulator has."""
 
 ARDUPILOT_DEFAULT_RATES_HZ = {"HEARTBEAT": 1.0}
 """ArduPilot streams nothing but HEARTBEAT (and STATUSTEXT) until asked."""
 
 ARDUPILOT_DATA_STREAMS = {1: (), 2: ("SYS_STATUS", "EXTENDED_SYS_STATE"),
-                          6: ("LOCAL_POSITION_NED",), 10: ("ATTITUDE",)}
-"""REQUEST_DATA_STREAM groups (MAV_DATA_STREAM_*) that ArduPilot answers, for the legacy path."""
+                          6: ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT"), 10: ("ATTITUDE",)}
+"""REQUEST_DATA_STREAM groups (MAV_DATA_STREAM_*) that ArduPilot answers, for the legacy path
+(POSITION = MSG_LOCATION, MSG_LOCAL_POSITION: ArduCopter/GCS_Mavlink.cpp ``STREAM_POSITION_msgs``).
+ArduPilot sends GPS_GLOBAL_ORIGIN when its origin is set (AP_AHRS::set_home, MSG_ORIGIN) and on
+request, not as a stream: the simulator sends it once, with its first telemetry."""
+
+def ship_rates_hz(odometry_rate_hz: float, plant: Any) -> dict[str, float]:
+    """The ship system's default rates: HEARTBEAT 1 Hz, the deck ODOMETRY, and the beacon
+    (:data:`SHIP_BEACON_RATES_HZ`) when the plant's world has a ship underway."""
+    underway = getattr(getattr(plant, "world", None), "ship", None) is not None
+    return {"HEARTBEAT": 1.0, "ODOMETRY": odometry_rate_hz, **(SHIP_BEACON_RATES_HZ if underway else {})}
+
 
 MIN_INTERVAL_US = 1000
 """The fastest stream: one message per millisecond (PX4 clamps rates to the link, too)."""
@@ -126,5 +149,5 @@ class MavSystem:
 
 
 __all__ = ["ARDUPILOT_DATA_STREAMS", "ARDUPILOT_DEFAULT_RATES_HZ", "MIN_INTERVAL_US", "MSG",
-           "MavSystem", "PX4_DEFAULT_RATES_HZ", "SHIP_STREAMS", "STREAM_ORDER", "Stream",
-           "interval_us"]
+           "MavSystem", "PX4_DEFAULT_RATES_HZ", "SHIP_BEACON_RATES_HZ", "SHIP_STREAMS",
+           "STREAM_ORDER", "Stream", "interval_us", "ship_rates_hz"]

@@ -15,13 +15,13 @@ from typing import Any
 
 import numpy as np
 
-from companion.frames import euler_from_quat, ned_to_frd
+from companion.frames import euler_from_quat, geodetic_from_ned, ned_to_frd
 from companion.mav import mavlink2
 from sitl_bridge import fastpack as FP
 from sitl_bridge.endpoint import EndpointState
 from sitl_bridge.fastpack import fast_ok, send_fast
 from sitl_bridge.personas import AutopilotType
-from sitl_bridge.systems import STREAM_ORDER, Stream
+from sitl_bridge.systems import SHIP_STREAMS, STREAM_ORDER, Stream
 
 M = mavlink2
 UINT32 = 2**32
@@ -64,6 +64,7 @@ class Telemetry:
 
     def __init__(self, server: EndpointState) -> None:
         self.server = server
+        self._origin_sent = False  # ArduPilot: GPS_GLOBAL_ORIGIN once, when its origin is set
 
     def sim_ns(self) -> int:
         """Simulation time in ns for TIMESYNC (never 0: 0 marks a request)."""
@@ -78,6 +79,9 @@ class Telemetry:
             return None
         ap_due = {st.name for st in ap.due(now_us)}
         ship_due = {st.name for st in ship.due(now_us)}
+        if not self._origin_sent and s.persona.autopilot_type is not AutopilotType.PX4 and ap_due:
+            self._origin_sent = True
+            self.send_stream("GPS_GLOBAL_ORIGIN", now_us)
         if not ap_due and not ship_due:  # an event of the controller or a link alone
             return None
         return self.send_streams(ap_due, ship_due, now_us, advance=True)
@@ -98,7 +102,7 @@ class Telemetry:
         for name in STREAM_ORDER:
             if name == "ATTITUDE_QUATERNION":
                 # the ship's messages go before the vehicle's frame (deck ODOMETRY, ATT_Q, LPN)
-                for sname in ("HEARTBEAT", "ODOMETRY"):
+                for sname in SHIP_STREAMS:
                     if sname in ship_names:
                         self.send_ship_stream(sname)
                         if advance:
@@ -196,6 +200,19 @@ class Telemetry:
                 send_fast(mav, FP.TIMESYNC, 0, self.sim_ns())
             else:
                 ap.send(M.MAVLink_timesync_message(0, self.sim_ns()))
+        elif name == "GLOBAL_POSITION_INT":
+            v = s.vehicle_view()
+            yaw = float(euler_from_quat(v.q_ned_to_frd)[2])
+            fields = self._global_position_int_fields(ms, v.pos_ned_m, v.vel_ned_m_s, yaw)
+            if fast:
+                send_fast(mav, FP.GLOBAL_POSITION_INT, *fields)
+            else:
+                ap.send(M.MAVLink_global_position_int_message(*fields))
+        elif name == "GPS_GLOBAL_ORIGIN":
+            cfg = s.config
+            ap.send(M.MAVLink_gps_global_origin_message(
+                int(round(cfg.home_lat_deg * 1e7)), int(round(cfg.home_lon_deg * 1e7)),
+                int(round(cfg.home_alt_m * 1000)), now_us))
         elif name == "ATTITUDE_TARGET":
             q_sp, rates, thrust = s.plant.attitude_target()
             q = q_tuple(q_sp)
@@ -221,6 +238,55 @@ class Telemetry:
                                                       M.MAV_STATE_ACTIVE, 3))
         elif name == "ODOMETRY":
             self.send_ship_odometry()
+        elif name in ("GLOBAL_POSITION_INT", "ATTITUDE", "FOLLOW_TARGET"):
+            self.send_ship_beacon(name)
+
+    def _global_position_int(self, ms: int, pos_ned_m: Any, vel_ned_m_s: Any, yaw_rad: float) -> Any:
+        """GLOBAL_POSITION_INT of a local NED position and velocity: WGS-84 lat/lon (degE7) and
+        altitude (mm AMSL) of the origin ``home_lat_deg, home_lon_deg, home_alt_m`` plus the
+        position (companion.frames.geodetic_from_ned), relative_alt above home, cm/s, hdg cdeg."""
+        return M.MAVLink_global_position_int_message(
+            *self._global_position_int_fields(ms, pos_ned_m, vel_ned_m_s, yaw_rad))
+
+    def _global_position_int_fields(self, ms: int, pos_ned_m: Any, vel_ned_m_s: Any,
+                                    yaw_rad: float) -> tuple[int, ...]:
+        """The fields of :meth:`_global_position_int` in wire order (= constructor order)."""
+        s = self.server
+        cfg = s.config
+        lat, lon, alt = geodetic_from_ned(np.asarray(pos_ned_m, float)[:3], cfg.home_lat_deg,
+                                          cfg.home_lon_deg, cfg.home_alt_m)
+        home_alt_m = cfg.home_alt_m - float(s.home_ned_m[2])
+        vx, vy, vz = (int(max(-32767, min(32767, round(100.0 * float(c))))) for c in vel_ned_m_s[:3])
+        hdg = int(round(math.degrees(yaw_rad) * 100.0)) % 36000
+        return (ms, int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)),
+                int(round(float(alt) * 1000)), int(round((float(alt) - home_alt_m) * 1000)),
+                vx, vy, vz, hdg)
+
+    def send_ship_beacon(self, name: str) -> None:
+        """The ship's beacon (docs/mavlink.md): the pad's GLOBAL_POSITION_INT (hdg = the ship's
+        heading), the deck's ATTITUDE, and FOLLOW_TARGET (position, velocity, acceleration,
+        attitude and rates: est_capabilities 0b1111), as ArduPilot's AP_Follow reads them."""
+        s = self.server
+        ship = s.ship
+        if ship is None:
+            return
+        d = s.plant.deck_sample()
+        ms = (s.time_us // 1000) % UINT32
+        roll, pitch, yaw = (float(a) for a in euler_from_quat(d.q_ned_to_frd))
+        w0, w1, w2 = (float(a) for a in d.omega_frd_rad_s[:3])
+        if name == "GLOBAL_POSITION_INT":
+            ship.send(self._global_position_int(ms, d.pos_ned_m, d.vel_ned_m_s, yaw))
+        elif name == "ATTITUDE":
+            ship.send(M.MAVLink_attitude_message(ms, roll, pitch, yaw, w0, w1, w2))
+        else:
+            cfg = s.config
+            lat, lon, alt = geodetic_from_ned(np.asarray(d.pos_ned_m, float)[:3], cfg.home_lat_deg,
+                                              cfg.home_lon_deg, cfg.home_alt_m)
+            acc = d.accel_ned_m_s2 if d.accel_ned_m_s2 is not None else np.zeros(3)
+            ship.send(M.MAVLink_follow_target_message(
+                s.time_us // 1000, 0b1111, int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)),
+                float(alt), [float(a) for a in d.vel_ned_m_s[:3]], [float(a) for a in acc[:3]],
+                list(q_tuple(d.q_ned_to_frd)), [w0, w1, w2], [math.nan] * 3, 0))
 
     def send_ship_odometry(self) -> None:
         """The pad as ODOMETRY (docs/mavlink.md): LOCAL_NED position and velocity, deck q."""

@@ -68,6 +68,7 @@ from sitl_bridge.world_outputs import (
     VehicleMeasurement,
     VehicleTruth,
 )
+from sitl_bridge.world_ship import ShipChunk, WorldShip
 
 __all__ = [
     "WorldConfig",
@@ -87,6 +88,9 @@ Array = NDArray[np.float64]
 
 MAX_CHUNK_STEPS = 1000
 """Physics steps per internal chunk of :meth:`World.step` (deck, wind and contact blocks)."""
+SHIP_CHUNK_STEPS = 100
+"""The same with a ship underway: the pad's top-z bound over a chunk (which decides whether the
+contact is evaluated at each step) stays within a few decimetres."""
 
 
 class World(StepKernels):
@@ -133,6 +137,14 @@ class World(StepKernels):
         self._k = 0  # physics steps done
         self._forcing = ForcingSeries(self.deck, self.wind, b, self.dt_s, cfg.physics_rate_hz,
                                       v.k_w_n_s_m)
+        # the ship underway (a preset with a hull): its own pad kinematics and contact
+        self.ship: WorldShip | None = None
+        if cfg.ship != "paper":
+            assert isinstance(self.deck, DeckHeave)
+            self.ship = WorldShip(cfg, self.deck, self.wind, b, cfg.contact_params)
+            self._ship_contact = self.ship.contact
+        self._ship_now: ShipChunk | None = None
+        self._sea_z_now = np.zeros(b)
         self._armed = np.ones(b, dtype=bool)
         self._u = np.zeros((4, b))
         self._w2 = np.zeros((4, b))
@@ -164,7 +176,7 @@ class World(StepKernels):
             st = hover_state(v, (0.0, 0.0, 0.0), b, (0.0, 0.0, 0.0), cfg.initial_yaw_rad)
             st[:, 0:2] = np.asarray(cfg.pad_center_ne_m, float)
             st[:, 2] = rest_z
-            st[:, 5] = self._deck_now[1][:, 2]
+            st[:, 3:6] = self._deck_now[1]
             st[:, 13:17] = 0.0
             x[:] = st.T
             self._armed[:] = False
@@ -180,6 +192,11 @@ class World(StepKernels):
         return pad_z, vel
 
     def _deck_at_start(self) -> tuple[Array, Array, Array, Array, Array]:
+        if self.ship is not None:
+            ch = self._ship_now = self.ship.chunk(self._k, 0.0, 0)
+            self._sea_z_now = ch.sea_z
+            self.contact.pad_center_ne_m[:] = ch.pose.pos_ned_m[0, 0:2].T
+            return ch.pad_z, ch.pad_v, ch.heave, ch.rate, ch.accel
         h, r, a = self._forcing.deck_series(self._k, 0.0, 0)
         h, r, a = h[0], r[0], a[0]
         pz, pv = self._pad_from_heave(h, r)
@@ -250,35 +267,58 @@ class World(StepKernels):
         self._validate_setpoint(setpoint)  # skipped for the values last validated
         self._setpoint = setpoint
         left = int(n_steps)
+        most = MAX_CHUNK_STEPS if self.ship is None else SHIP_CHUNK_STEPS
         while left > 0:
-            n = min(left, MAX_CHUNK_STEPS)
+            n = min(left, most)
             self._step_chunk(setpoint, n)
             left -= n
 
     def _step_chunk(self, setpoint: InnerSetpoint, n: int) -> None:
         m = self.vehicle.mass_kg
         t0 = self.time_s
-        heave, rate, acc = self._forcing.deck_series(self._k, t0, n)  # (n + 1, B)
-        pad_z, pad_v = self._pad_from_heave(heave, rate)
+        pad_z: Array | None
+        pad_v: Array | None
+        if self.ship is None:
+            heave, rate, acc = self._forcing.deck_series(self._k, t0, n)  # (n + 1, B)
+            pad_z, pad_v = self._pad_from_heave(heave, rate)
+            top_z = pad_z
+        else:
+            ch = self.ship.chunk(self._k, t0, n)
+            pad_z = pad_v = None  # the contact takes the pad's pose at each step from the ship
+            top_z = ch.top_z_min
         wind_acc = self._forcing.wind_series(self._k, t0, n) / m  # (n, 3, B)
         x = self._stepper.x
         if self.scalar:  # plain floats for one vehicle (the same arithmetic as may_touch)
-            active = self.contact.may_touch_scalar(float(x[2, 0]), float(x[5, 0]), float(pad_z.min()),
+            active = self.contact.may_touch_scalar(float(x[2, 0]), float(x[5, 0]), float(top_z.min()),
                                                    n * self.dt_s)
         else:
-            active = self.contact.may_touch(x[0:3].T, x[3:6].T, pad_z.min(axis=0), n * self.dt_s)
+            active = self.contact.may_touch(x[0:3].T, x[3:6].T, top_z.min(axis=0), n * self.dt_s)
+        if active and self.ship is not None:
+            self.ship.activate()
         if self.scalar:
             self._run_scalar(setpoint, n, t0, wind_acc, pad_z, pad_v, active)
         else:
             self._run_numpy(setpoint, n, t0, wind_acc, pad_z, pad_v, active)
         self._k += n
-        self._deck_now = (pad_z[n], pad_v[n], heave[n], rate[n], acc[n])
+        if self.ship is None:
+            assert pad_z is not None and pad_v is not None
+            self._deck_now = (pad_z[n], pad_v[n], heave[n], rate[n], acc[n])
+        else:
+            self._ship_after_chunk(ch)
         if self.estimator is not None:
             self.estimator.advance(n * self.dt_s)
         self._after_step()
 
+    def _ship_after_chunk(self, ch: ShipChunk) -> None:
+        """The pad now (the chunk's last step: its pose is evaluated when asked) and the sea
+        check's surface, and its pad centre when a member is below the surface."""
+        self._ship_now = ch
+        self._sea_z_now = ch.sea_z
+        if np.any(self._stepper.x[2] > ch.sea_z):
+            self.contact.pad_center_ne_m[:] = ch.pose.pos_ned_m[0, 0:2].T
+
     def _after_step(self) -> None:
-        heave = self._deck_now[2]
+        heave = self._deck_now[2] if self.ship is None else -self._sea_z_now
         x = self._stepper.x
         if self.scalar:  # plain floats for one vehicle (the same arithmetic as check_sea)
             if self._frozen[0]:
@@ -326,11 +366,24 @@ class World(StepKernels):
 
     def deck_truth(self) -> DeckTruth:
         """The pad's true position, velocity and the deck heave, rate, acceleration now."""
+        ch = self._ship_now
+        if ch is not None:
+            p = ch.pose
+            return DeckTruth(p.pos_ned_m[0].T.copy(), ch.pad_v, np.array(ch.heave), np.array(ch.rate),
+                             np.array(ch.accel), p.accel_ned_m_s2[0].T.copy(), p.q_ned_to_deck[0].T.copy(),
+                             p.omega_frd_rad_s[0].T.copy(), p.ship_pos_ned_m[0].T.copy(),
+                             p.ship_vel_ned_m_s[0].T.copy(), p.euler_rad[0, 2].copy())
         pz, pv, h, r, a = self._deck_now
         pos = np.zeros((self.batch, 3))
         pos[:, 0:2] = self.contact.pad_center_ne_m
         pos[:, 2] = pz
-        return DeckTruth(pos, np.array(pv), np.array(h), np.array(r), np.array(a))
+        # the paper's deck: level, heaving, at rest
+        acc = np.zeros((self.batch, 3))
+        acc[:, 2] = -np.asarray(a)
+        q = np.zeros((self.batch, 4))
+        q[:, 0] = 1.0  # (np.tile costs ~10 us more per call)
+        return DeckTruth(pos, np.array(pv), np.array(h), np.array(r), np.array(a), acc, q,
+                         np.zeros((self.batch, 3)), pos.copy(), np.array(pv), np.zeros(self.batch))
 
     def _draw_noise(self) -> None:
         if self._noise_k != self._k:
@@ -380,7 +433,7 @@ class World(StepKernels):
         # n on the relative height h - h_pad and its rate: the pad's z and v_z carry -n
         pos[:, 2] -= self._noise_vertical[:, 0]
         vel[:, 2] -= self._noise_vertical[:, 1]
-        return DeckMeasurement(pos, vel)
+        return DeckMeasurement(pos, vel, d.q_ned_to_deck, d.deck_omega_frd_rad_s, d.pad_accel_ned_m_s2)
 
     def contact_events(self, since: int = 0) -> list[ContactEvent]:
         """Contact events so far (from index ``since``), in order of emission."""

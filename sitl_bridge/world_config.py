@@ -21,6 +21,7 @@ from sitl_bridge.estimator_error import EstimatorErrorParams
 from sitl_bridge.gear import ContactParams
 from sitl_bridge.noise import PAPER_NOISE_BOUND
 from sitl_bridge.sea import SeaState, paper_sea
+from sitl_bridge.ship import MAX_SHIP_SPEED_KN, SHIP_PRESETS
 
 __all__ = ["WorldConfig"]
 
@@ -54,6 +55,12 @@ class WorldConfig:
         estimator_error: the autopilot's estimator error on what it reports
             (:mod:`sitl_bridge.estimator_error`; a fourth child of the seed), None (default): off,
             the reported state is the truth plus today's white noise.
+        ship: the ship preset (:data:`sitl_bridge.ship.SHIP_PRESETS`); ``"paper"`` (default):
+            the heave-only deck at speed 0 of the paper, the original code path.
+        ship_speed_kn: the ship's speed through the water, 0-15 kn (``paper``: 0).
+        ship_course_deg: the ship's heading at t = 0 (compass, deg).
+        ship_turn_rate_deg_s: the ship's rate of turn (deg/s, clockwise positive; 0: straight).
+        wave_from_deg: where the waves come from (compass, deg; = ``ship_course_deg``: head seas).
     """
 
     vehicle: VehicleParams = field(default_factory=load_vehicle)
@@ -80,6 +87,11 @@ class WorldConfig:
     backend: str = "auto"
     seed: int = 0
     estimator_error: EstimatorErrorParams | None = None
+    ship: str = "paper"
+    ship_speed_kn: float = 0.0
+    ship_course_deg: float = 0.0
+    ship_turn_rate_deg_s: float = 0.0
+    wave_from_deg: float = 0.0
 
     def __post_init__(self) -> None:
         def bad(name: str, expected: str) -> ConfigError:
@@ -134,6 +146,25 @@ class WorldConfig:
             raise bad("seed", "an integer >= 0")
         if self.estimator_error is not None and not isinstance(self.estimator_error, EstimatorErrorParams):
             raise bad("estimator_error", "None or a sitl_bridge.estimator_error.EstimatorErrorParams")
+        self._check_ship(bad, finite)
+
+    def _check_ship(self, bad: Any, finite: Any) -> None:
+        """The ship's fields (one-line errors, as the others)."""
+        if not isinstance(self.ship, str) or self.ship not in SHIP_PRESETS:
+            raise bad("ship", f"one of {', '.join(SHIP_PRESETS)}")
+        speed = finite("ship_speed_kn")
+        if not 0.0 <= speed <= MAX_SHIP_SPEED_KN:
+            raise bad("ship_speed_kn", f"a speed in 0..{MAX_SHIP_SPEED_KN:g} kn")
+        finite("ship_course_deg")
+        finite("wave_from_deg")
+        if not abs(finite("ship_turn_rate_deg_s")) <= 10.0:
+            raise bad("ship_turn_rate_deg_s", "a rate of turn in -10..10 deg/s")
+        if self.ship == "paper" and (speed != 0.0 or self.ship_turn_rate_deg_s != 0.0):
+            raise bad("ship", "a preset with a hull (frigate, patrol, workboat, barge) to make way: "
+                              "'paper' is heave-only at speed 0")
+        if self.ship != "paper" and self.deck_mode != "sines":
+            raise bad("deck_mode", f"'sines' with the ship preset {self.ship!r} (the stochastic deck "
+                                   "is heave-only)")
 
     @property
     def dt_s(self) -> float:

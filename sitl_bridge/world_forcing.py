@@ -60,10 +60,12 @@ class ForcingSeries:
     """Deck heave and wind force of a batch of B worlds, chunk by chunk (module docstring).
 
     Stateful only through its knot caches: the chunks must come in increasing order of their
-    first physics step ``k0`` (older knots are dropped).
+    first physics step ``k0`` (older knots are dropped). ``deck`` may be anything with the
+    sines deck's ``evaluate(t) -> (value, rate, acceleration)`` of shape (K, ``batch``): the
+    ship's six motions (:class:`sitl_bridge.ship_motion.ShipWaves`, ``batch`` = 7 B) take this path.
     """
 
-    def __init__(self, deck: DeckHeave | StochasticDeck, wind: Wind, batch: int, dt_s: float,
+    def __init__(self, deck: DeckHeave | StochasticDeck | Any, wind: Wind, batch: int, dt_s: float,
                  physics_rate_hz: float, k_w_n_s_m: float) -> None:
         self.deck = deck
         self.wind = wind
@@ -115,7 +117,7 @@ class ForcingSeries:
         amplitude, below 1e-8 m for the paper's band (fastest wave 2.8 rad/s). Evaluating 500
         waves for 500 members at every 1 kHz step would cost ~2 ms a step."""
         dt = self.dt_s
-        if not isinstance(self.deck, DeckHeave):
+        if isinstance(self.deck, StochasticDeck):
             return self.deck.evaluate_block(t0, dt, n + 1)
         sp = self._deck_knot_steps
         kn = self._knots(self._deck_cache, sp, k0, n, self.deck.evaluate)

@@ -18,6 +18,7 @@ from companion.params import VehicleParams
 from sitl_bridge.attitude_control import AttitudeController, ScalarAttitudeController
 from sitl_bridge.contact import PadContact
 from sitl_bridge.inner_setpoint import InnerSetpoint
+from sitl_bridge.ship_pad import ShipContact
 from sitl_bridge.vehicle import RigidBodyStepper
 from sitl_bridge.vehicle_scalar import ScalarStep
 
@@ -46,6 +47,7 @@ class StepKernels:
     _sp_prep_key: tuple[object, ...] | None = None
     _sp_step: tuple[InnerSetpoint, tuple[object, ...] | None] | None = None  # (sp, key) of step
     _inv_j_t: tuple[Array, float, float, float] | None = None  # (_inv_j, its entries as floats)
+    _ship_contact: ShipContact | None = None  # the ship underway's contact (None: the level pad)
 
     # built by World.__init__
     vehicle: VehicleParams
@@ -81,8 +83,8 @@ class StepKernels:
         sp.validate(self.batch)
         self._sp_valid_key = key
 
-    def _run_numpy(self, sp: InnerSetpoint, n: int, t0: float, wind_acc: Array, pad_z: Array,
-                   pad_v: Array, active: bool) -> None:
+    def _run_numpy(self, sp: InnerSetpoint, n: int, t0: float, wind_acc: Array, pad_z: Array | None,
+                   pad_v: Array | None, active: bool) -> None:
         st, ctrl, contact = self._stepper, self._ctrl, self.contact
         ctrl.prepare(sp)
         x = st.x
@@ -98,14 +100,23 @@ class StepKernels:
         fbuf, mbuf = self._fbuf, self._mbuf
         inv_m = 1.0 / m
         inv_j = self._inv_j_col
-        padv_cm = np.ascontiguousarray(pad_v.transpose(0, 2, 1))
+        ship = self._ship_contact
+        padv_cm = pad_z_ = None
+        if ship is None:  # the level pad: its height and velocity at each step
+            assert pad_z is not None and pad_v is not None
+            padv_cm, pad_z_ = np.ascontiguousarray(pad_v.transpose(0, 2, 1)), pad_z
         t0k = t0
         for k in range(n):
             freeze = None
             if active:
-                pv = padv_cm[k]
-                touching, pen = contact.forces_cm(x, pad_z[k], pv, fbuf, mbuf)
-                contact.update_events(t0k + k * self.dt_s, x[5] - pv[2], touching, pen)
+                if padv_cm is not None and pad_z_ is not None:
+                    pv = padv_cm[k]
+                    touching, pen = contact.forces_cm(x, pad_z_[k], pv, fbuf, mbuf)
+                    contact.update_events(t0k + k * self.dt_s, x[5] - pv[2], touching, pen)
+                else:  # the tilted, moving pad of a ship underway, in the pad's frame
+                    assert ship is not None
+                    touching, pen, vrel = ship.forces_cm(x, k, fbuf, mbuf)
+                    contact.update_events(t0k + k * self.dt_s, vrel, touching, pen)
                 np.multiply(fbuf, inv_m, out=ext)
                 np.add(ext, acc_blk[k], out=ext)
                 np.multiply(mbuf, inv_j, out=st.ext_ang_accel)
@@ -130,8 +141,8 @@ class StepKernels:
                 st.advance(False, acc_blk[k])
         self._accel = ((x[3:6] - v_before) / self.dt_s).T
 
-    def _run_scalar(self, sp: InnerSetpoint, n: int, t0: float, wind_acc: Array, pad_z: Array,
-                    pad_v: Array, active: bool) -> None:
+    def _run_scalar(self, sp: InnerSetpoint, n: int, t0: float, wind_acc: Array, pad_z: Array | None,
+                    pad_v: Array | None, active: bool) -> None:
         ctrl, f, contact = self._sctrl, self._sstep, self.contact
         assert ctrl is not None and f is not None
         held = self._sp_step  # the key World.step has just taken of this setpoint (once)
@@ -157,7 +168,9 @@ class StepKernels:
         if ijt is None or ijt[0] is not ij:
             ijt = self._inv_j_t = (ij, float(ij[0]), float(ij[1]), float(ij[2]))
         _, ij0, ij1, ij2 = ijt
-        if active:
+        ship = self._ship_contact
+        if active and ship is None:
+            assert pad_z is not None and pad_v is not None
             pz_l = pad_z[:, 0].tolist()
             pv_l = [tuple(r) for r in pad_v[:, 0, :].tolist()]
         for k in range(n):
@@ -165,9 +178,13 @@ class StepKernels:
             ang = zero3
             ak = acc[k]
             if active:
-                pzk, pvk = pz_l[k], pv_l[k]
-                fx, fy, fz, bx, by, bz, touching, pen = forces(xs, pzk, pvk)
-                events(t0 + k * dt, xs[5] - pvk[2], touching, pen)
+                if ship is None:
+                    pzk, pvk = pz_l[k], pv_l[k]
+                    fx, fy, fz, bx, by, bz, touching, pen = forces(xs, pzk, pvk)
+                    events(t0 + k * dt, xs[5] - pvk[2], touching, pen)
+                else:  # the tilted, moving pad of a ship underway, in the pad's frame
+                    fx, fy, fz, bx, by, bz, touching, pen, vrel = ship.forces_scalar(xs, k)
+                    events(t0 + k * dt, vrel, touching, pen)
                 ak = (ak[0] + fx * inv_m, ak[1] + fy * inv_m, ak[2] + fz * inv_m)
                 ang = (bx * ij0, by * ij1, bz * ij2)
                 freeze = touching

@@ -45,13 +45,25 @@ class VehicleTruth:
 
 @dataclass(frozen=True)
 class DeckTruth:
-    """The pad's true state: position and velocity (B, 3) NED; heave d (up), d', d'' (B,)."""
+    """The pad's true state: position and velocity (B, 3) NED; heave d (up), d', d'' (B,).
+
+    Also (always filled by :meth:`sitl_bridge.world.World.deck_truth`; None only from other
+    builders): the pad's acceleration (B, 3) NED, the deck's attitude ``q_ned_to_deck`` (B, 4)
+    (the ship's FRD axes; identity for the paper's heave-only deck) and body rates (B, 3) FRD,
+    the ship's centre of motion (B, 3), its velocity (B, 3) and heading (B,) rad. In ship mode
+    the heave is the pad's own vertical motion (pitch and roll through the lever arm included)."""
 
     pad_pos_ned_m: Array
     pad_vel_ned_m_s: Array
     heave_m: Array
     heave_rate_m_s: Array
     heave_accel_m_s2: Array
+    pad_accel_ned_m_s2: Array | None = None
+    q_ned_to_deck: Array | None = None
+    deck_omega_frd_rad_s: Array | None = None
+    ship_pos_ned_m: Array | None = None
+    ship_vel_ned_m_s: Array | None = None
+    ship_heading_rad: Array | None = None
 
 
 @dataclass(frozen=True)
@@ -70,7 +82,11 @@ class VehicleMeasurement:
 @dataclass(frozen=True)
 class DeckMeasurement:
     """What the ship's deck reference unit reports: the pad with the noise of the relative
-    measurement (n = E w_n on the pad's height and vertical speed, |n_i| <= E_ii)."""
+    measurement (n = E w_n on the pad's height and vertical speed, |n_i| <= E_ii); the deck's
+    attitude (B, 4) and body rates (B, 3) as its motion reference unit gives them (exact)."""
 
     pad_pos_ned_m: Array
     pad_vel_ned_m_s: Array
+    q_ned_to_deck: Array | None = None
+    deck_omega_frd_rad_s: Array | None = None
+    pad_accel_ned_m_s2: Array | None = None

@@ -38,7 +38,11 @@ import numpy as np
 from tools.bench_load import cpu_busy, load_since
 
 
-def bench_control(n_ticks: int) -> dict[str, float]:
+def bench_control(n_ticks: int, estimator: bool = False) -> dict[str, float]:
+    """The tick's control computation; ``estimator``: with the relative-state estimator and the
+    touchdown rule's deck predictor on (its per-tick sample, ``TouchdownProcedure.feed``)."""
+    import dataclasses
+
     from companion import frames
     from companion.autopilot import AutopilotKind
     from companion.control.law import LandingController, Measurement, Reference
@@ -49,6 +53,13 @@ def bench_control(n_ticks: int) -> dict[str, float]:
     from companion.profile import load_profile
 
     gains, veh, prof = load_gain_file(default_gain_file_path()), load_vehicle(), load_profile()
+    feed = None
+    if estimator:
+        from companion.control.touchdown import TouchdownParams, TouchdownProcedure
+
+        prof = dataclasses.replace(prof, relative_estimator=True, touchdown_rule="predicted")
+        feed = TouchdownProcedure(TouchdownParams.from_profile(prof, veh), 1).feed
+    ok = np.ones(1, dtype=bool)
     ctl = LandingController(gains, veh, prof, ThrustMapping(AutopilotKind.PX4, 0.5, veh.mass_kg))
     rng = np.random.default_rng(0)
     samples = []
@@ -65,6 +76,8 @@ def bench_control(n_ticks: int) -> dict[str, float]:
         m = samples[i % len(samples)]
         t0 = time.perf_counter()
         ctl.update(t, m, ref)
+        if feed is not None:
+            feed(t, m.pad_pos_ned_m[2], ok)
         times[i] = time.perf_counter() - t0
     # the campaign's shape: 500 landings per call
     nb = 500
@@ -325,6 +338,9 @@ def main(argv: list[str] | None = None) -> int:
           f"(target median < 100 us; {load_since(load0)})")
         print(f"control per call (batch 500): median {c['batch500_median_us']:7.1f} us "
               f"({c['batch500_median_us'] / 500:.2f} us per landing)")
+        ce = bench_control(args.ticks, estimator=True)
+        print(f"with estimator + predictor:   median {ce['median_us']:7.1f} us   "
+              f"(+{ce['median_us'] - c['median_us']:.1f} us; target <= +30 us)   batch 500 {ce['batch500_median_us']:7.1f} us")
     if not args.skip_latency:
         load0 = cpu_busy()
         runs: dict[str, list[dict[str, float]]] = {"echo": [], "companion": []}

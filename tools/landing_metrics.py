@@ -457,6 +457,11 @@ def run_arrays(ticks: Mapping[str, Sequence[Any]], record: Mapping[str, Any], me
     # frozen mean deck of the phases before the climb and of a wave-off (then that is the truth)
     meas_deck = -out["tick_pad_z_m"] - pad_above_deck_m if "tick_pad_z_m" in out else out["tick_deck_m"]
     live = ~(np.abs(out["tick_deck_m"] - meas_deck) > 1e-3)
+    # with relative_estimator on the controller's deck is the filtered one (a few cm off the
+    # received pad): live too in a live-deck phase with fresh deck data (the procedure's rule)
+    age = _col(ticks, "deck_age_s", n)
+    live_phase = np.isin(np.asarray(phase), ["CLIMB", "TRACK", "DESCEND", "TOUCHDOWN", "WAVE_OFF"])
+    live |= live_phase & (age <= 0.5) & (np.abs(out["tick_deck_m"] - meas_deck) < 0.5)
     out["live_deck"] = live
     out["e1_m"] = out["h_m"] - np.where(live, out["heave_m"], out["tick_deck_m"]) - out["ref_h_m"]
     out["e2_m_s"] = out["vh_m_s"] - np.where(live, out["heave_rate_m_s"], 0.0) - out["ref_rate_m_s"]

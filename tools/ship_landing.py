@@ -21,6 +21,12 @@ Defaults are the paper's scenario: the fully developed sea of 30 kt (sea state 6
 tracking at H0 = 10 m, the sigmoid of eq. 33 to Hf = 1 m over 30 s, wind 15.4 m/s plus a random
 part bounded by 0.5 m/s, noise E = diag(0.141, 0.141), the gain file ``gains/paper_ss6.yaml``.
 
+``--link pty`` runs the two processes over a serial link instead: two pseudo-terminals joined as
+a crossed cable (:class:`sitl_bridge.stream_pty.PtyCable`) at a nominal 921600 baud, each process
+opening its end as a serial port (``metrics.json`` then holds the bytes moved and the line's load
+per simulated second); ``--link tcp`` over TCP (the companion listens). Lockstep and the metrics
+are the same (``docs/mavlink.md``, "Links").
+
 ``--deck stochastic --hold`` is the Section IV.D run: the stochastic deck, a constant relative
 height of 10 m held for ``--hold-time`` seconds (a landing profile whose tracking phase outlasts
 the run), and Figs. 10-13 (the states inside the ellipsoid scaled to the largest disturbance
@@ -54,6 +60,9 @@ LOCKSTEP_TIMEOUT_S = 2.0
 """The simulator's longest wait for a frame's setpoint (wall seconds; sitl-bridge's default is
 0.2 s). A companion that is only slow (shared CPUs) then never makes the world step without its
 setpoint; one that is gone costs 3 such waits before the world runs on by itself."""
+PTY_BAUD = 921600
+"""The nominal baud of ``--link pty`` (a flight controller's TELEM2 at PX4's and ArduPilot's usual
+companion rate)."""
 SEA_CHOICES = ("paper", "0", "1", "2", "3", "4", "5", "6", "7", "8")
 
 
@@ -78,11 +87,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--estimator-error", choices=("off", "px4", "ardupilot"), default="off",
                    help="the simulated autopilot's estimator error (sitl-bridge --estimator-error)")
     p.add_argument("--gains", default=None, help="gain file (default: gains/paper_ss6.yaml)")
+    p.add_argument("--profile", default=None, help="landing profile for companion --profile (default: the paper's, "
+                   "companion/data/profile_paper.yaml; e.g. relative_estimator: true, touchdown_rule: predicted)")
+    p.add_argument("--hover-thrust-error", type=float, default=None, metavar="FRACTION",
+                   help="the simulated autopilot's hover parameter is the true hover thrust times 1 + FRACTION")
+    p.add_argument("--accept-gains-outside-limits", action="store_true",
+                   help="let the companion fly a gain file outside the vehicle's limits (companion.gain_fit)")
     p.add_argument("--gcs-url", default=None,
                    help="passed to sitl-bridge --gcs-url: a ground-station link, e.g. udpout:127.0.0.1:14550")
     p.add_argument("--controller", choices=("ie", "pid"), default="ie",
                    help="the companion's altitude law: ie (invariant ellipsoid) or pid (the baseline)")
     p.add_argument("--realtime", action="store_true", help="run on the wall clock instead of lockstep")
+    p.add_argument("--link", choices=("udp", "pty", "tcp"), default="udp",
+                   help="the autopilot link: udp (loopback), pty (a serial link at 921600 baud over two "
+                        "pseudo-terminals joined as a crossed cable), tcp (the companion listens on "
+                        "tcpin:, sitl-bridge connects)")
     p.add_argument("--deck", choices=("sines", "stochastic"), default="sines",
                    help="deck heave: eq. 32's sum of sines, or the stochastic deck of Section IV.D")
     p.add_argument("--hold", action="store_true",
@@ -95,7 +114,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-plots", action="store_true", help="no figures")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON instead of the table")
     p.add_argument("-v", "--verbose", action="count", default=0)
+    from sitl_bridge.ship import add_ship_arguments
+
+    # passed through to sitl-bridge (issue 13): --ship, --ship-speed-kn, --ship-course-deg, ...
+    add_ship_arguments(p.add_argument_group("ship underway (sitl-bridge's options)"), float)
     return p
+
+
+def free_tcp_port(host: str = "127.0.0.1") -> int:
+    """A TCP port that was free a moment ago on ``host``."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])
 
 
 def free_udp_port(host: str = "127.0.0.1") -> int:
@@ -195,8 +225,18 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     port = free_udp_port()
     sim_s = float(args.hold_time) if args.hold else float(args.duration)
+    cable = None
+    sim_url, comp_url = f"udpout:127.0.0.1:{port}", f"udpin:127.0.0.1:{port}"
+    if args.link == "pty":
+        from sitl_bridge.stream_pty import PtyCable
+
+        cable = PtyCable(baud=PTY_BAUD).open()
+        sim_url, comp_url = cable.url(0), cable.url(1)
+    elif args.link == "tcp":
+        port = free_tcp_port()  # the companion listens (bound at once, as on UDP), the simulator connects
+        sim_url, comp_url = f"tcp:127.0.0.1:{port}", f"tcpin:127.0.0.1:{port}"
     sim = [sys.executable, "-m", "sitl_bridge.cli", "--clock", "realtime" if args.realtime else "lockstep",
-           "--url", f"udpout:127.0.0.1:{port}", "--autopilot-type", args.autopilot_type, "--seed", str(args.seed),
+           "--url", sim_url, "--autopilot-type", args.autopilot_type, "--seed", str(args.seed),
            "--sea-state", args.sea_state, "--deck", args.deck, "--duration", f"{sim_s:g}",
            "--record", str(out / lm.RUN_RECORD_DIR), "--log-level", "info" if args.verbose > 1 else "warning"]
     if not args.realtime:
@@ -207,28 +247,43 @@ def run(args: argparse.Namespace) -> int:
         sim += ["--wind-kt", f"{args.wind_kt:g}"]
     if args.estimator_error != "off":
         sim += ["--estimator-error", args.estimator_error]
+    if args.ship != "paper":
+        sim += ["--ship", args.ship, "--ship-speed-kn", f"{args.ship_speed_kn:g}", "--ship-course-deg",
+                f"{args.ship_course_deg:g}", "--ship-turn-rate-deg-s", f"{args.ship_turn_rate_deg_s:g}"]
+        if args.wave_from_deg is not None:
+            sim += ["--wave-from-deg", f"{args.wave_from_deg:g}"]
+    if args.hover_thrust_error is not None:
+        sim += [f"--hover-thrust-error={args.hover_thrust_error:g}"]
     if args.gcs_url:
         sim += ["--gcs-url", args.gcs_url]
-    comp = [sys.executable, "-m", "companion", "--autopilot", f"udpin:127.0.0.1:{port}", "--gains", str(gains_path),
+    comp = [sys.executable, "-m", "companion", "--autopilot", comp_url, "--gains", str(gains_path),
             "--autopilot-type", args.autopilot_type, "--controller", args.controller,
+            *(["--accept-gains-outside-limits"] if args.accept_gains_outside_limits else []),
             "--log", str(out / lm.RUN_COMPANION_DIR),
             "--link-timeout", "30", "--max-time", f"{args.timeout:g}", "-v"]
     if not args.realtime:
         comp += ["--time-source", "telemetry"]  # every decision at a frame: a seeded run repeats
     if args.hold:
         comp += ["--profile", str(hold_profile(out / "profile_hold.yaml", args.hold_time))]
+    elif args.profile:
+        comp += ["--profile", str(Path(args.profile).resolve())]
     scenario = {"sea_state": args.sea_state, "wind_kt": args.wind_kt, "seed": args.seed, "autopilot": args.autopilot_type,
                 "controller": args.controller,
                 "gains": str(gains_path), "gains_sha256": gains.sha256, "clock": "realtime" if args.realtime else "lockstep",
                 "deck": args.deck, "hold": bool(args.hold), "duration_s": sim_s, "port": port,
                 "sitl_bridge_argv": sim[1:], "companion_argv": comp[1:]}
+    if args.link != "udp":
+        scenario["link"] = args.link
+    if args.ship != "paper":
+        scenario["ship"] = {"preset": args.ship, "speed_kn": args.ship_speed_kn, "course_deg": args.ship_course_deg,
+                            "turn_rate_deg_s": args.ship_turn_rate_deg_s, "wave_from_deg": args.wave_from_deg}
 
     kids = Children()
     deadline = time.monotonic() + args.timeout
     timed_out = False
     codes: dict[str, int | None] = {}
     try:
-        kids.start("companion", comp, out / "companion.out")  # binds the UDP port first
+        kids.start("companion", comp, out / "companion.out")  # binds the UDP port (listens on TCP) first
         time.sleep(0.3)
         kids.start("sitl-bridge", sim, out / "sitl-bridge.log")
         while True:
@@ -251,6 +306,8 @@ def run(args: argparse.Namespace) -> int:
             codes = kids.stop_all()
         finally:
             signal.signal(signal.SIGINT, old_int)
+            if cable is not None:
+                cable.close()
     log.info("exit codes: %s", codes)
 
     try:
@@ -263,7 +320,16 @@ def run(args: argparse.Namespace) -> int:
         return 1
     landed_ok = bool(row.get("success"))
     status = 0 if (landed_ok or (args.hold and not timed_out)) else 1
-    doc = {"metrics": row, "scenario": scenario, "exit_codes": codes, "timed_out": timed_out, "exit": status}
+    doc: dict[str, Any] = {"metrics": row, "scenario": scenario, "exit_codes": codes, "timed_out": timed_out,
+                           "exit": status}
+    if cable is not None:
+        # the traffic against the line's capacity per second of simulated flight (a lockstep run is
+        # faster than real time: its wall-clock rate says nothing about a real 921600-baud line)
+        t_sim = float(run_data["arrays"]["time_s"][-1]) if len(run_data["arrays"]["time_s"]) else math.nan
+        doc["pty"] = {"baud": cable.baud, "bytes_sim_to_companion": cable.bytes_moved[0],
+                      "bytes_companion_to_sim": cable.bytes_moved[1], "dropped": sum(cable.dropped),
+                      "simulated_s": t_sim,
+                      "line_load": [b / t_sim / (cable.baud / 10.0) for b in cable.bytes_moved]}
     if args.hold:
         from tools.plot_landing import stochastic_analysis
 

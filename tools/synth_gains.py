@@ -17,7 +17,11 @@ fully developed sea of that wind, which must be of state N; the vehicle file giv
 
 Objectives: ``nominal`` (eqs. 24 + 27 at ``--alpha``), ``critical-alpha`` (Section III.B: the
 alpha of the smallest noise-expanded ellipsoid along the sweep), ``noise-optimal`` and
-``touchdown`` (the outer search over ``K`` of :mod:`gains.optimize`).
+``touchdown`` (the outer search over ``K`` of :mod:`gains.optimize`), ``integral`` (beyond the
+paper, :mod:`gains.integral`: integral action, a bandwidth limit from ``--control-rate-hz`` and
+``--command-delay-s``, the control bound counting the noise-driven command and the integrator's
+share ``--hover-error``; a schema-2 gain file). The default objective is ``nominal`` with the
+paper's inputs (the reproduction) and ``integral`` with ``--sea-state`` (a design that flies).
 
 Exit status: 0 on success, 2 with one line on stderr for bad input (including an infeasible
 design, whose message gives the smallest feasible ``u_max``), 1 if the solver fails.
@@ -43,7 +47,14 @@ from companion.errors import ShipLandingError
 
 log = logging.getLogger(__name__)
 
-OBJECTIVE_CHOICES = ("nominal", "critical-alpha", "noise-optimal", "touchdown")
+OBJECTIVE_CHOICES = ("nominal", "critical-alpha", "noise-optimal", "touchdown", "integral")
+DEFAULT_CONTROL_RATE_HZ = 50.0
+"""The profile's control rate (companion/data/profile_paper.yaml ``control_rate_hz``)."""
+DEFAULT_COMMAND_DELAY_S = 0.02
+"""The command delay: the vehicle's motor time constant (vehicle_table1.yaml ``motor_time_constant_s``);
+the zero-order hold's half period is added by the bandwidth rule (gains/integral.py)."""
+DEFAULT_DESIGN_HOVER_ERROR = 0.1
+"""The hover-thrust error (fraction) whose feed-forward offset the integral design certifies."""
 DEFAULT_SWEEP = "0.2:6:59"
 PLOT_SWEEP = "0.2:6:200"
 
@@ -78,6 +89,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--control-bound", choices=("nominal", "noise", "none"),
                    help="control bound of the optimized objectives (default nominal, as the paper)")
     p.add_argument("--solver", choices=("CLARABEL", "SCS"), help="SDP solver (default CLARABEL, SCS fallback)")
+    p.add_argument("--control-rate-hz", type=float, help=f"integral: the control rate (default {DEFAULT_CONTROL_RATE_HZ:g} Hz)")
+    p.add_argument("--command-delay-s", type=float,
+                   help=f"integral: the command delay (default {DEFAULT_COMMAND_DELAY_S:g} s, the motor time constant)")
+    p.add_argument("--hover-error", type=float,
+                   help=f"integral: hover-thrust error (fraction) the certificate absorbs (default {DEFAULT_DESIGN_HOVER_ERROR:g})")
     p.add_argument("--sweep", metavar="A0:A1:N", help="sweep alpha (nominal and noise-expanded), with a progress bar")
     p.add_argument("--output", "-o", type=Path, help="write the gain file here")
     p.add_argument("--plot", type=Path, metavar="DIR", help="write the paper's Fig. 2 and Fig. 4 as PNG into DIR")
@@ -214,17 +230,29 @@ def resolve_inputs(args: argparse.Namespace) -> dict[str, Any]:
     if sea is not None:
         vehicle = args.vehicle or (Path(cfg["vehicle"]) if "vehicle" in cfg else None)
         inputs.update(sea_bounds(int(sea), wind, float(inputs["k_sigma"]), vehicle))
+    if sea is not None and args.objective is None and "objective" not in cfg:
+        inputs["objective"] = "integral"  # a new user's design: the one that flies (issue 14)
     overrides = {"alpha": args.alpha, "delta_ship_m_s2": args.delta_ship, "delta_wind_m_s2": args.delta_wind,
                  "u_max_m_s2": args.u_max, "mass_kg": args.mass, "objective": args.objective,
                  "control_bound": args.control_bound, "solver": args.solver}
     explicit = {k: v for k, v in overrides.items() if v is not None}
     inputs.update(explicit)
+    if "alpha" in explicit or "alpha" in cfg:
+        inputs["alpha_explicit"] = True
     if args.noise is not None:
         inputs["noise_bound"] = [float(v) for v in args.noise]
     if any(k in explicit for k in ("delta_ship_m_s2", "delta_wind_m_s2", "u_max_m_s2")) or args.noise:
         inputs["source"] = str(inputs.get("source", "")) + "; overridden on the command line"
     if args.sweep is not None:
         inputs["sweep"] = args.sweep
+    if inputs["objective"] == "integral":
+        for key, opt, default in (("control_rate_hz", args.control_rate_hz, DEFAULT_CONTROL_RATE_HZ),
+                                  ("command_delay_s", args.command_delay_s, DEFAULT_COMMAND_DELAY_S),
+                                  ("hover_error", args.hover_error, DEFAULT_DESIGN_HOVER_ERROR)):
+            v = default if opt is None else float(opt)
+            if not (math.isfinite(v) and v >= 0 and (key != "control_rate_hz" or v > 0)):
+                raise InputError(f"--{key.replace('_', '-')} {v!r}: expected a finite number >= 0")
+            inputs[key] = v
     for key, unit in (("alpha", "1/s"), ("u_max_m_s2", "m/s^2"), ("mass_kg", "kg")):
         v = inputs[key]
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -295,6 +323,39 @@ def synthesise(inputs: dict[str, Any], *, quiet: bool = True):
         objective=objective, sea_state=inputs.get("sea_state"), wind_kt=inputs.get("wind_kt"),
         control_bound=control_bound, notes=str(inputs.get("source", "")),
     )
+
+
+def synthesise_integral(inputs: dict[str, Any], command: str) -> dict[str, Any]:
+    """The ``integral`` objective (:func:`gains.integral.design_integral`): the schema-2 mapping."""
+    from gains.integral import IntegralDesign, design_integral, integral_limit_for_hover_error
+    from gains.writer import integral_mapping, provenance
+
+    res = design_integral(
+        inputs["delta_ship_m_s2"], inputs["delta_wind_m_s2"], inputs["noise_bound"], float(inputs["u_max_m_s2"]),
+        control_rate_hz=float(inputs["control_rate_hz"]), command_delay_s=float(inputs["command_delay_s"]),
+        integral_limit_m_s2=integral_limit_for_hover_error(float(inputs["hover_error"])),
+        alpha=float(inputs["alpha"]) if inputs.get("alpha_explicit") else None,
+        design=IntegralDesign(solver=inputs["solver"]))
+    prov = provenance(dict(inputs), res.nominal.solver, command=command)
+    e = inputs["noise_bound"]
+    return integral_mapping(
+        res, delta_ship_m_s2=float(inputs["delta_ship_m_s2"]), delta_wind_m_s2=float(inputs["delta_wind_m_s2"]),
+        u_max_m_s2=float(inputs["u_max_m_s2"]), noise_bound=(float(e[0]), float(e[1])), mass_kg=float(inputs["mass_kg"]),
+        sea_state=inputs.get("sea_state"), wind_kt=inputs.get("wind_kt"), phase_budget_rad=0.35,
+        notes=str(inputs.get("source", "")), prov=prov)
+
+
+def integral_summary(mapping: dict[str, Any], inputs: dict[str, Any]) -> dict[str, Any]:
+    d = mapping["design"]
+    return {
+        "objective": "integral", "alpha": d["alpha"], "K": mapping["K"], "K_integral": mapping["K_integral"],
+        "closed_loop_eigenvalues": mapping["closed_loop_eigenvalues"], "P_nominal": mapping["P_nominal"],
+        "P_noise": mapping["P_noise"], "P_noise_tight": mapping["P_noise_tight"], "tau": d["tau"],
+        "tau_noise": d["tau_noise"], "tau_noise_tight": d["tau_noise_tight"], "bounds": mapping["bounds"],
+        "integral_limit_m_s2": d["integral_limit_m_s2"], "u_feedback_m_s2": d["u_feedback_m_s2"],
+        "noise_command_m_s2": d["noise_command_m_s2"], "bandwidth_rad_s": d["bandwidth_rad_s"],
+        "discrete_spectral_radius": d["discrete_spectral_radius"], "inputs": dict(inputs),
+    }
 
 
 def run_sweep(inputs: dict[str, Any], spec: str, quiet: bool):
@@ -388,6 +449,14 @@ def _print_text(s: dict[str, Any]) -> None:
     b = s["bounds"]
     print(f"objective {s['objective']}, alpha = {s['alpha']}")
     print(f"K = ({s['K'][0]:.6g}, {s['K'][1]:.6g})")
+    if "K_integral" in s:
+        print(f"K_integral = {s['K_integral']:.6g} (integrator limit {s['integral_limit_m_s2']:.4g} m/s^2, feedback "
+              f"share {s['u_feedback_m_s2']:.4g} m/s^2, noise-driven command {s['noise_command_m_s2']:.4g} m/s^2, "
+              f"bandwidth limit {s['bandwidth_rad_s']:.4g} rad/s, sampled spectral radius "
+              f"{s['discrete_spectral_radius']:.4f})")
+        print(f"|e1| <= {b['e1_max_m']:.4g} m, |e2| <= {b['e2_max_m_s']:.4g} m/s, touchdown impulse <= "
+              f"{b['impulse_bound_n_s']:.4g} N s at {b['mass_kg']:g} kg (augmented certificates, 3x3 P)")
+        return
     for name in ("P_nominal", "P_noise", "P_noise_tight"):
         m = s[name]
         print(f"{name:14s} = [[{m[0][0]:.6g}, {m[0][1]:.6g}], [{m[1][0]:.6g}, {m[1][1]:.6g}]]")
@@ -411,7 +480,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         written = None
         result: dict[str, Any] = {}
         make_design = args.output is not None or args.sweep is None or args.objective is not None
-        if make_design:
+        if make_design and inputs["objective"] == "integral":
+            mapping = synthesise_integral(inputs, "synth-gains " + shlex.join(argv_list))
+            if args.output is not None:
+                from gains.writer import write_mapping
+
+                written = write_mapping(args.output, mapping)
+            result = integral_summary(mapping, inputs)
+            if written is not None:
+                result["output"] = str(written)
+        elif make_design:
             from gains.writer import provenance, to_mapping, write_gain_file
 
             doc = synthesise(inputs, quiet=args.quiet or args.json)

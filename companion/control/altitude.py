@@ -23,6 +23,7 @@ limited at ``cos(max tilt)`` (beyond the tilt limit the vertical acceleration is
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -102,3 +103,52 @@ def decoupled_thrust(
 def vertical_acceleration(mass_kg: ArrayLike, thrust_n: ArrayLike, tilt_cos: ArrayLike) -> Array:
     """Eq. 6: ``h_ddot = T cos(phi) cos(theta) / m - g`` (m/s^2), without disturbances."""
     return arr(thrust_n) * arr(tilt_cos) / arr(mass_kg) - GRAVITY_M_S2
+
+
+@dataclass(frozen=True)
+class IntegralAction:
+    """The integrator of the heave law with integral action (a schema-2 gain file, ``K_3 < 0``).
+
+    The state is the integral's contribution to the command, ``i = K_3 z`` (m/s^2), so that
+    ``u = K e + i + d2H/dt2``; each tick ``i <- clip(i + K_3 e_1 dt, lo, hi)`` (explicit Euler of
+    ``z_dot = e_1``). Anti-windup (docs/control.md, "Integral action"):
+
+    * **clamped to the thrust margin**: ``lo = T_min / m - g``, ``hi = T_max / m - g`` (the
+      specific force the clipped thrust can give above / below hover, level);
+    * **frozen while saturated**: no update on a tick whose thrust was saturated or clipped or
+      whose tilt was limited (the loop is open there: integrating would wind up);
+    * **held at touchdown** (an idle tick) and on a non-finite tick; not reset by a wave-off (it
+      is the hover-thrust estimate the climb needs); reset to 0 when the controller is reset
+      (streaming starts).
+    """
+
+    k_integral: float
+    """``K_3`` (1/s^3), < 0."""
+    lo_m_s2: float
+    hi_m_s2: float
+
+    @classmethod
+    def from_gains(cls, k_integral: float, mass_kg: float, thrust_min_n: float,
+                   thrust_max_n: float) -> IntegralAction | None:
+        """None for ``K_3 = 0`` (the paper's law); else the clamp from the thrust limits."""
+        if k_integral == 0.0:
+            return None
+        return cls(float(k_integral), float(thrust_min_n / mass_kg - GRAVITY_M_S2),
+                   float(thrust_max_n / mass_kg - GRAVITY_M_S2))
+
+    def step(self, i_m_s2: ArrayLike, e1_m: ArrayLike, dt_s: ArrayLike, frozen: ArrayLike) -> Array:
+        """The next ``i`` (batch arrays); ``frozen`` where the tick saturated, idled or was not finite."""
+        i = arr(i_m_s2)
+        new = i + self.k_integral * arr(e1_m) * arr(dt_s)
+        new = np.minimum(np.maximum(new, self.lo_m_s2), self.hi_m_s2)
+        hold = np.asarray(frozen, dtype=bool) | ~np.isfinite(new)
+        out: Array = np.where(hold, i, new)[()]
+        return out
+
+    def step_one(self, i_m_s2: float, e1_m: float, dt_s: float, frozen: bool) -> float:
+        """:meth:`step` on floats (the same operations: bit-equal)."""
+        new = i_m_s2 + self.k_integral * e1_m * dt_s
+        new = min(max(new, self.lo_m_s2), self.hi_m_s2) if new == new else new
+        if frozen or not math.isfinite(new):
+            return i_m_s2
+        return new

@@ -188,6 +188,7 @@ class PIDLandingController(LandingController):
     def __init__(self, pid: PIDGains, gains: GainSet, vehicle: VehicleParams, profile: LandingProfile,
                  thrust_map: ThrustMapping, batch_shape: tuple[int, ...] = ()) -> None:
         super().__init__(gains, vehicle, profile, thrust_map, batch_shape)
+        self.integral = None  # the PID has its own integrator (not a schema-2 file's)
         self.pid = pid
         self.k = pid.k
         self._z: Array = np.zeros(self.batch_shape)

@@ -34,6 +34,12 @@ class Measurement:
     """Landing pad position (..., 3) in the same local NED frame (ship ODOMETRY x, y, z)."""
     pad_vel_ned_m_s: Array
     """Landing pad velocity (..., 3) (ship ODOMETRY vx, vy, vz)."""
+    pad_q_ned_to_frd: Array | None = None
+    """Deck attitude (..., 4) where the deck source gives it: its yaw is the ship's heading, which
+    the held heading turns toward before the descent (profile align_heading_rate_deg_s)."""
+    pad_accel_ned_m_s2: Array | None = None
+    """Landing pad acceleration (..., 3) where the deck source gives it (the beacon's FOLLOW_TARGET,
+    companion.deck_source): its horizontal part is fed forward in the lateral law; None: not."""
 
 
 @dataclass(frozen=True)
@@ -113,3 +119,6 @@ class ControllerState:
     specific_force_m_s2: Array | float = GRAVITY_M_S2
     t_prev_s: Array | None = None
     counters: ControllerCounters = field(default_factory=ControllerCounters)
+    heave_integral_m_s2: Array | float = 0.0
+    """The integral action's command ``K_3 z`` (m/s^2; :class:`companion.control.altitude.IntegralAction`),
+    0 with the paper's law."""

@@ -33,6 +33,7 @@ from companion.control.contract import (
     Measurement,
     Reference,
 )
+from companion.control.estimator import EstimatorParams, RelativeEstimator
 from companion.control.monitor import EllipsoidMonitor
 from companion.control.thrust import ThrustMapping
 
@@ -68,13 +69,24 @@ class LandingController:
         self.min_tilt_cos = math.cos(profile.max_tilt_rad)
         self.thrust_map = thrust_map
         self.thrust_min_n = 4.0 * vehicle.lift_factor_n_s2 * vehicle.rotor_speed_min_rad_s**2
-        self.thrust_max_n = min(vehicle.max_thrust_n, self.mass_kg * GRAVITY_M_S2 / thrust_map.hover_thrust)
+        # the command 1.0 in the thrust map's units (m g / hover): the actuator's limit as the companion
+        # models it (not also the vehicle file's T/W m g: a hover parameter below the true hover thrust
+        # would clip the command at hover T/W < 1 and cost range the integrator needs; docs/control.md 7)
+        self.thrust_max_n = self.mass_kg * GRAVITY_M_S2 / thrust_map.hover_thrust
         self.monitor = EllipsoidMonitor.from_gains(gains, sigma=profile.attraction_sigma)
         self.batch_shape = tuple(batch_shape)
         # for the batch-shape-() path in floats (companion.control.single)
         self._max_tilt_tan = float(self.lateral_gains.max_tilt_tan)
         self._wind_limit = float(GRAVITY_M_S2 * np.tan(self.lateral_gains.max_tilt_rad))
         self.state = ControllerState(np.zeros(self.batch_shape + (2,)), np.full(self.batch_shape, GRAVITY_M_S2)[()])
+        # integral action (a schema-2 gain file; None: the paper's law), altitude.IntegralAction
+        self.integral = altitude.IntegralAction.from_gains(float(getattr(gains, "k_integral", 0.0)), self.mass_kg,
+                                                           self.thrust_min_n, self.thrust_max_n)
+        # relative-state estimation (profile relative_estimator: on); None: the raw measurement, the paper's
+        self.estimator: RelativeEstimator | None = None
+        if getattr(profile, "relative_estimator", False) is True:
+            self.estimator = RelativeEstimator(EstimatorParams.from_profile(profile), profile.control_period_s,
+                                               self.batch_shape)
 
     # -- state --------------------------------------------------------------------------------
 
@@ -90,6 +102,8 @@ class LandingController:
             d = np.zeros(self.batch_shape + (2,))
         counters = self.state.counters
         self.state = ControllerState(d, np.full(self.batch_shape, GRAVITY_M_S2)[()], None, counters)
+        if self.estimator is not None:
+            self.estimator.reset()
 
     @property
     def counters(self) -> ControllerCounters:
@@ -118,6 +132,9 @@ class LandingController:
             dt = np.zeros(np.shape(t))[()]
         else:
             dt = np.minimum(np.maximum(t - st.t_prev_s, 0.0), self.max_dt_s)
+        est = self.estimator
+        if est is not None:  # the laws fly on the estimates (companion.control.estimator)
+            meas = est.filter(dt, meas)
 
         pos = arr(meas.pos_ned_m)
         vel = arr(meas.vel_ned_m_s)
@@ -131,10 +148,14 @@ class LandingController:
         e1, e2 = altitude.heave_error(-pos[..., 2][()], -vel[..., 2][()], deck, -pad_v[..., 2][()],
                                       ref.height_m, ref.height_rate_m_s)
         u = altitude.virtual_control(self.k, e1, e2, ref.height_accel_m_s2)
+        if self.integral is not None:
+            u = u + st.heave_integral_m_s2
         tau_meas, b3z, yaw_meas = lateral.tilt_vector(q)
         thr = altitude.decoupled_thrust(self.mass_kg, u, b3z, min_tilt_cos=self.min_tilt_cos,
                                         thrust_min_n=self.thrust_min_n, thrust_max_n=self.thrust_max_n)
         thrust, clipped = self.thrust_map.command(thr.thrust_n, thr.tilt_cos_used)
+        if est is not None:  # what this command asks for: the estimator's input of the next step
+            est.set_input(thr.thrust_n, b3z, tau_meas, self.mass_kg)
 
         # --- lateral (Remark 1)
         off = arr(ref.lateral_offset_ned_m)
@@ -143,6 +164,8 @@ class LandingController:
         a_r = arr(ref.lateral_offset_accel_m_s2)
         if np.ndim(a_r) == 0:
             a_r = np.broadcast_to(a_r, x1.shape)
+        if meas.pad_accel_ned_m_s2 is not None:  # the pad's acceleration fed forward (issue 13)
+            a_r = a_r + arr(meas.pad_accel_ned_m_s2)[..., :2]
         lat = lateral.lateral_law(self.lateral_gains, x1, x2, a_r, st.wind_estimate_ned_m_s2,
                                   tau_meas, yaw_meas, ref.yaw_rad, st.specific_force_m_s2)
 
@@ -175,6 +198,9 @@ class LandingController:
             d_rate = np.where((finite & ~idle & np.isfinite(d_rate).all(axis=-1))[..., None], d_rate, 0.0)
         d_new = lateral.step_wind_estimate(st.wind_estimate_ned_m_s2, d_rate, dt, self.lateral_gains.max_tilt_rad)
         st.wind_estimate_ned_m_s2 = d_new
+        if self.integral is not None:  # anti-windup: frozen while saturated, held when idle or not finite
+            st.heave_integral_m_s2 = self.integral.step(
+                st.heave_integral_m_s2, e1, dt, thr.thrust_saturated | clipped | thr.tilt_limited | idle | ~finite)
         # low-pass of u + g (the thrust's vertical specific force), bounded to [0.3 g, 2 g]
         f_target = np.minimum(np.maximum(u + GRAVITY_M_S2, 0.3 * GRAVITY_M_S2), 2.0 * GRAVITY_M_S2)
         if not all_finite:

@@ -11,7 +11,15 @@ is evaluated every tick for both. The state is inside when ``V <= 1``. From an i
     T_sigma <= (1 / alpha) ln((V_0 - 1) / (sigma - 1))
 
 (:func:`companion.ellipsoid.attraction_time_s`, with the paper's rate ``alpha``; the
-certificate's rate ``sum(tau)`` would give a shorter bound). The 2x2 inverse is precomputed
+certificate's rate ``sum(tau)`` would give a shorter bound).
+
+With integral action (a schema-2 gain file) the certified ellipsoid is of the augmented state
+``x = (e_1, e_2, z - z*)``, whose third coordinate (the integrator's distance from the unknown
+offset's equilibrium) is not measured: the monitor evaluates its projection on ``(e_1, e_2)``,
+the leading 2x2 block of the 3x3 ``P`` (``GainSet.p_nominal`` / ``p_noise`` of such a file),
+i.e. the set the heave error stays in whatever the offset. ``V <= 1`` there is necessary for the
+augmented state to be inside; the attraction time of eq. 28 from the projection is a lower bound
+(it does not see the integrator's initial distance). The 2x2 inverse is precomputed
 so that a tick costs a few multiplications; :func:`companion.ellipsoid.lyapunov_value` is the
 oracle in the tests.
 """

@@ -24,6 +24,8 @@ from companion.constants import GRAVITY_M_S2
 from companion.control.contract import Command, ControllerState, Measurement, Reference
 
 if TYPE_CHECKING:
+    from companion.control.altitude import IntegralAction
+    from companion.control.estimator import RelativeEstimator
     from companion.control.lateral import LateralGains
     from companion.control.monitor import EllipsoidMonitor
     from companion.control.thrust import ThrustMapping
@@ -47,6 +49,8 @@ class OneVehicleController(Protocol):
     monitor: EllipsoidMonitor
     _max_tilt_tan: float
     _wind_limit: float
+    estimator: RelativeEstimator | None
+    integral: IntegralAction | None
 
 _PI = float(np.pi)
 _TWO_PI = 2.0 * float(np.pi)
@@ -114,6 +118,9 @@ def update_one(ctl: OneVehicleController, t_s: Any, meas: Measurement, ref: Refe
     qw, qx, qy, qz = np.asarray(meas.q_ned_to_frd, dtype=float).tolist()
     dx, dy, dz = np.asarray(meas.pad_pos_ned_m, dtype=float).tolist()
     dvx, dvy, dvz = np.asarray(meas.pad_vel_ned_m_s, dtype=float).tolist()
+    est = ctl.estimator
+    if est is not None:  # estimator.RelativeEstimator.filter on floats
+        px, py, pz, vx, vy, vz, dz, dvz = est.filter_one(dt, px, py, pz, vx, vy, vz, dz, dvz)
 
     # --- altitude (eqs. 8-11) and decoupling: altitude.heave_error, virtual_control
     deck = -dz - ctl.pad_above_deck_m
@@ -122,6 +129,9 @@ def update_one(ctl: OneVehicleController, t_s: Any, meas: Measurement, ref: Refe
     e2 = -vz - -dvz - float(ref.height_rate_m_s)
     k0, k1 = ctl.k.tolist()
     u = k0 * e1 + k1 * e2 + float(ref.height_accel_m_s2)
+    ia = ctl.integral
+    if ia is not None:
+        u = u + float(st.heave_integral_m_s2)
     # lateral.tilt_vector (frames.body_z_axis_and_yaw)
     b3x = 2 * (qx * qz + qw * qy)
     b3y = 2 * (qy * qz - qw * qx)
@@ -147,11 +157,16 @@ def update_one(ctl: OneVehicleController, t_s: Any, meas: Measurement, ref: Refe
         raise ValueError(f"unknown autopilot kind {tm.kind!r}")
     thrust = _min(_max(raw, 0.0), 1.0)
     clipped = (raw > 1.0) | (raw < 0.0)
+    if est is not None:
+        est.set_input_one(thrust_n, b3z, tmx, tmy, ctl.mass_kg)
 
     # --- lateral (Remark 1): lateral.lateral_law
     ox, oy = _pair(ref.lateral_offset_ned_m)
     orx, ory = _pair(ref.lateral_offset_rate_m_s)
     arx, ary = _pair(ref.lateral_offset_accel_m_s2)
+    if meas.pad_accel_ned_m_s2 is not None:  # law.py: the pad's acceleration fed forward (issue 13)
+        pan, pae = np.asarray(meas.pad_accel_ned_m_s2, dtype=float).tolist()[:2]
+        arx, ary = arx + pan, ary + pae
     x1n = px - dx - ox
     x1e = py - dy - oy
     x2n = vx - dvx - orx
@@ -228,6 +243,9 @@ def update_one(ctl: OneVehicleController, t_s: Any, meas: Measurement, ref: Refe
         dn, de = dn * s, de * s
     d_new = np.array([dn, de])
     st.wind_estimate_ned_m_s2 = d_new
+    if ia is not None:  # altitude.IntegralAction.step on floats
+        st.heave_integral_m_s2 = np.float64(ia.step_one(
+            float(st.heave_integral_m_s2), e1, dt, thrust_saturated or clipped or tilt_limited or idle or not finite))
     f_target = _min(_max(u + GRAVITY_M_S2, 0.3 * GRAVITY_M_S2), 2.0 * GRAVITY_M_S2)
     if not finite and not _isfinite(f_target):
         f_target = GRAVITY_M_S2

@@ -79,3 +79,20 @@ link_settle_s: 1.5              # link back: wait this long without commanding (
 link_recovery_timeout_s: 60.0   # LINK_LOST this long (wall) without a usable link: FAILED
 health_period_s: 5.0            # NAMED_VALUE_INT rx_bad and run.json counters
 rx_budget_ms: 5.0               # input read per loop iteration at most (a flood cannot stall the ticks)
+
+# --- beyond the paper (docs/control.md): off here, so that this profile reproduces the paper ---
+relative_estimator: false       # true: the laws fly on steady-state Kalman estimates (companion/control/estimator.py)
+estimator_vertical: [0.02, 0.02, 3.4e-3, 0.05, 8.0e-4, 0.01]  # sigmas (m, m/s); intensities of p, v, velocity bias, disturbance
+estimator_lateral: [0.047, 0.047, 8.0e-3, 0.2, 5.0e-5, 0.01]
+estimator_deck: [0.047, 0.047, 1.0]   # pad height / rate sigma (E / 3), heave jerk intensity; [0.047, 0.3, 100] keeps the worst case inside P_noise
+estimator_reset_m: 0.5
+touchdown_rule: sink            # predicted: hold above the pad, commit a slow sink at the predicted calmest moment
+touchdown_sink_rate_m_s: 0.03
+touchdown_max_wait_s: 8.0
+touchdown_window_s: 2.0
+touchdown_tolerance_m_s: 0.005
+touchdown_max_closing_m_s: 0.12
+touchdown_contact_spread_s: 0.0
+touchdown_press_after_s: 1.0
+touchdown_press_margin_m: 0.02
+deck_predictor: [0.2, 8, 40.0]  # sample (s), AR order, history (s)

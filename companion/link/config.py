@@ -20,3 +20,7 @@ class LinkConfig:
     command_timeout_s: float = 0.5
     command_retries: int = 3
     forced_kind: AutopilotKind | None = None
+    deck_source: str = "odometry"
+    odometry_accel_filter_s: float = 0.0
+    """The profile's ``odometry_accel_filter_s`` (0: ODOMETRY gives no pad acceleration)."""
+    """The profile's ``deck_source``: odometry, beacon or auto (companion.deck_source)."""

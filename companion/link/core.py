@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import select
 import time
+from collections import deque
 from collections.abc import Callable, Iterable
 from typing import Any
 
@@ -52,6 +53,11 @@ class CompanionLink(ReceiveMixin, TransactionsMixin, HealthMixin):
         self.position: PositionSample | None = None
         self.attitude: AttitudeSample | None = None
         self.deck: DeckSample | None = None
+        # imported here: companion.deck_source imports link modules (samples, validate)
+        from companion.deck_source import DeckSourceSelector
+
+        self.deck_source = DeckSourceSelector(self.cfg.deck_source, self.cfg.odometry_accel_filter_s)
+        """Which source makes ``deck`` (ODOMETRY or the ship beacon, :mod:`companion.deck_source`)."""
         self.heartbeat: HeartbeatInfo | None = None
         self.ship_heartbeat: HeartbeatInfo | None = None
         self.landed_state: int | None = None
@@ -80,6 +86,15 @@ class CompanionLink(ReceiveMixin, TransactionsMixin, HealthMixin):
         :meth:`send_deferred`, which the daemon calls at each frame before its setpoint; sent at
         once, it would act at a frame that depends on how the datagrams batched."""
         self._deferred: list[Callable[[], None]] = []
+        self.rx_observers: list[Callable[[Any, float], None]] = []
+        """Called with every received message and the receive time, before validation (the
+        pre-flight check's rates and AUTOPILOT_VERSION, :mod:`companion.check`); empty in flight."""
+        self.service_hooks: list[Callable[[float], None]] = []
+        """Called with the wall time at every :meth:`service` after the link's own work (the home on
+        the pad, :mod:`companion.tasks.home`); empty by default."""
+        self.commands_in: deque[Any] = deque(maxlen=16)
+        """COMMAND_LONGs from another system addressed to the companion (its system and component
+        id), oldest first: the service's landing requests (:mod:`companion.service`); bounded."""
 
     # -- transports ----------------------------------------------------------------------------
 
@@ -155,6 +170,12 @@ class CompanionLink(ReceiveMixin, TransactionsMixin, HealthMixin):
         self._send(self.factory.named_value_int_encode(int(time_boot_ms) & 0xFFFFFFFF, name.encode("ascii")[:10],
                                                        max(-2**31, min(2**31 - 1, int(value)))))
 
+    def send_command_ack(self, command: int, result: int, target: tuple[int, int], result_param2: int = 0) -> None:
+        """COMMAND_ACK to ``target`` (system, component): the answer to a command addressed to
+        the companion (``result_param2``: the reason code of a refusal, docs/mavlink.md)."""
+        self._send(self.factory.command_ack_encode(int(command), int(result), 0, int(result_param2),
+                                                   int(target[0]), int(target[1])))
+
     def send_statustext(self, text: str, severity: int = MAV_SEVERITY_INFO) -> None:
         """STATUSTEXT (50 characters; a longer text is cut)."""
         self._send(self.factory.statustext_encode(int(severity), text.encode("utf-8")[:50]))
@@ -168,6 +189,8 @@ class CompanionLink(ReceiveMixin, TransactionsMixin, HealthMixin):
             self.send_heartbeat()
             self._next_heartbeat_s = now + self.cfg.heartbeat_period_s
         self._retry_due(now)
+        for hook in self.service_hooks:
+            hook(now)
 
     # -- blocking helpers (every wait has a deadline) -------------------------------------------
 

@@ -32,10 +32,17 @@ from companion.link.validate import (
 )
 
 if TYPE_CHECKING:
+    from collections import deque
+
+    from companion.deck_source import DeckSourceSelector
     from companion.link.config import LinkConfig
     from companion.link.transport import Transport
 
 log = logging.getLogger("companion.link")  # the package's one logger, as before the split
+
+_BEACON_HANDLERS = {"GLOBAL_POSITION_INT": "on_position", "ATTITUDE": "on_attitude",
+                    "FOLLOW_TARGET": "on_follow_target"}
+"""The ship beacon's messages and the :class:`companion.deck_source.BeaconDeck` method of each."""
 
 
 @dataclass
@@ -61,6 +68,7 @@ class ReceiveMixin:
         position: PositionSample | None
         attitude: AttitudeSample | None
         deck: DeckSample | None
+        deck_source: DeckSourceSelector
         heartbeat: HeartbeatInfo | None
         ship_heartbeat: HeartbeatInfo | None
         landed_state: int | None
@@ -68,6 +76,8 @@ class ReceiveMixin:
         last_autopilot_rx_s: float | None
         heartbeat_rx_telemetry_s: float | None
         status_texts: list[tuple[int, str]]
+        rx_observers: list[Callable[[Any, float], None]]
+        commands_in: deque[Any]
         _telemetry_s: float
 
         @property
@@ -95,6 +105,8 @@ class ReceiveMixin:
         events: list[LinkEvent] = []
         last_pos_index = -1
         for msg in msgs:
+            for observe in self.rx_observers:
+                observe(msg, now)
             ev = self._dispatch(msg, now)
             if ev is not None:
                 if ev.kind == "position":
@@ -139,6 +151,12 @@ class ReceiveMixin:
             return None
         if src_sys == cfg.vehicle_system_id and src_comp == cfg.companion_component_id:
             self.ignored["own_echo"] += 1  # a loopback or a router
+            return None
+        if mtype == "COMMAND_LONG" and int(getattr(msg, "target_system", -1)) == cfg.vehicle_system_id \
+                and int(getattr(msg, "target_component", -1)) == cfg.companion_component_id:
+            # a ground station's command addressed to the companion (the service's landing
+            # request, companion.service): queued for the loop, answered there with COMMAND_ACK
+            self.commands_in.append(msg)
             return None
         self.ignored["foreign"] += 1  # another system's or component's traffic, forwarded
         return None
@@ -185,6 +203,8 @@ class ReceiveMixin:
                     raise Rejected("stale_time")
             self.position = s
             self._telemetry_s = s.time_s
+            if self.deck_source.uses_beacon:
+                self._beacon_tick(s.time_s, now)
             return LinkEvent("position", s)
         if mtype == "ATTITUDE_QUATERNION":
             self.attitude = parse_attitude_quaternion(msg, now)
@@ -220,6 +240,10 @@ class ReceiveMixin:
         if mtype == "PARAM_VALUE":
             self._on_param_value(msg)
             return None
+        if mtype == "GPS_GLOBAL_ORIGIN":
+            # the local frame of the beacon's global position and of the home on the pad
+            self.deck_source.beacon.on_origin(msg)
+            return None
         if mtype == "STATUSTEXT":
             text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode("utf-8", "replace")
             text = text.rstrip("\x00")
@@ -231,18 +255,32 @@ class ReceiveMixin:
         return None
 
     def _from_ship(self, mtype: str, msg: Any, now: float) -> LinkEvent | None:
-        if mtype == "ODOMETRY":
+        src = self.deck_source
+        if mtype == "ODOMETRY" and src.wants("odometry"):
             s = parse_odometry(msg, now, self._telemetry_s)
             if self.deck is not None and s.time_usec < self.deck.time_usec and \
                     self.deck.time_usec - s.time_usec < TIME_RESET_BACKWARDS_S * 1e6:
                 raise Rejected("stale_time")
-            self.deck = s
+            if src.accepts("odometry"):
+                self.deck = src.odometry_sample(s)
+            return None
+        if mtype in _BEACON_HANDLERS and src.wants("beacon"):
+            getattr(src.beacon, _BEACON_HANDLERS[mtype])(msg)  # validated: Rejected counts as rx_bad
             return None
         if mtype == "HEARTBEAT":
             self.ship_heartbeat = parse_heartbeat(msg, now)
             return None
         self.ignored["unhandled"] += 1
         return None
+
+    def _beacon_tick(self, telemetry_s: float, now: float) -> None:
+        """At a tick: the beacon's deck sample carried forward to it (companion.deck_source)."""
+        src = self.deck_source
+        src.beacon.on_tick(telemetry_s)
+        if src.wants("beacon"):
+            smp = src.beacon.sample_at(telemetry_s, now)
+            if smp is not None and src.accepts("beacon"):
+                self.deck = smp
 
     # -- freshness -----------------------------------------------------------------------------
 

@@ -38,7 +38,8 @@ class AttitudeSample:
 
 @dataclass(frozen=True)
 class DeckSample:
-    """Ship ODOMETRY: the pad's position / velocity in the vehicle's local NED frame.
+    """The deck (ship ODOMETRY, or the beacon: companion.deck_source): the pad's position / velocity in
+    the vehicle's local NED frame.
 
     ``rx_telemetry_s`` is the autopilot's telemetry time (latest LOCAL_POSITION_NED) when the
     sample arrived: deck age is measured on the telemetry clock (lockstep-safe).
@@ -51,6 +52,10 @@ class DeckSample:
     quality: int
     rx_wall_s: float
     rx_telemetry_s: float
+    rates_frd_rad_s: NDArray[np.float64] | None = None
+    """The deck's body rates (ship FRD, rad/s): ODOMETRY's rollspeed..yawspeed, or the beacon's ATTITUDE."""
+    accel_ned_m_s2: NDArray[np.float64] | None = None
+    """The pad's acceleration (NED, m/s^2) where the source gives it (the beacon's FOLLOW_TARGET)."""
 
 
 @dataclass(frozen=True)

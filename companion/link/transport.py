@@ -1,10 +1,16 @@
-"""One MAVLink connection: send, drain without blocking, the UDP receive path, signing hooks.
+"""One MAVLink connection: send, drain without blocking, the UDP and stream receive paths, signing.
 
 :class:`Transport` wraps one injected pymavlink-like connection (``conn.mav.send(msg)``,
 ``conn.recv_match(blocking=False)``, ``conn.fd``): it sends, drains without blocking (never
 ``recv_match(timeout=0)``, which returns without reading, see ../shared/docs/flight-stacks.md),
 writes every frame in both directions to the telemetry log, counts, and carries the MAVLink 2
 signing hook (:meth:`Transport.enable_signing`).
+
+Two receive paths bypass pymavlink's ``recv_match``: UDP (one datagram, whole frames) and a
+byte stream (pymavlink's ``mavserial``, ``mavtcp``, ``mavtcpin``): the bytes of each read go
+through :class:`companion.link.stream.StreamFramer`, and each frame or garbage run it cuts is
+parsed as a datagram is, so that a serial port or TCP counts what UDP counts, under the same
+frame budget (and at most :data:`RX_BUDGET_BYTES` a drain).
 """
 
 from __future__ import annotations
@@ -17,6 +23,7 @@ from collections.abc import Callable, Collection
 from typing import Any
 
 from companion.errors import ConfigError, LinkError
+from companion.link.stream import StreamFramer
 from companion.link.validate import BAD_DATA_REASONS, frame_msg_id
 from companion.signing import PX4_UNSIGNED_ALLOWED, SigningMonitor, setup_signing
 
@@ -24,6 +31,12 @@ log = logging.getLogger("companion.link")  # the package's one logger, as before
 
 RX_BUDGET_FRAMES = 2000
 """Most frames one :meth:`Transport.drain` reads (with the time budget of the call)."""
+RX_BUDGET_BYTES = 65536
+"""Most bytes one :meth:`Transport.drain` reads from a stream (checked between reads)."""
+RX_STREAM_READ = 4096
+"""Bytes asked for by one read of a stream."""
+STREAM_CLASSES = ("mavserial", "mavtcp", "mavtcpin")
+"""pymavlink's connection classes that carry a byte stream (read by the stream path)."""
 
 
 class Transport:
@@ -45,12 +58,17 @@ class Transport:
         """BAD_DATA by reason (``bad_crc``, ``bad_prefix``, ``bad_signature``, ...)."""
         self.signing: SigningMonitor | None = None
         self._rxbuf = bytearray(65536)
+        self.framer: StreamFramer | None = StreamFramer() if _is_stream(conn) else None
+        """The stream's framer (None: not a stream connection)."""
+        self._stream_eof = False
 
     @property
     def mav(self) -> Any:
         return self.conn.mav
 
     def fileno(self) -> int | None:
+        if self._stream_eof:
+            return None  # a TCP connection the peer closed: nothing more will come
         fd = getattr(self.conn, "fd", None)
         return fd if isinstance(fd, int) and fd >= 0 else None
 
@@ -95,7 +113,12 @@ class Transport:
         if getattr(conn, "udp_server", False):
             conn.clients.add(addr)
             conn.clients_last_alive[addr] = time.time()
-        mav = conn.mav
+        return self._parse_datagram(data)
+
+    def _parse_datagram(self, data: bytes) -> list[Any]:
+        """The messages of one datagram (or one chunk of a stream's framer), the parser reset
+        after it: bytes left over are a truncated frame, counted."""
+        mav = self.conn.mav
         msgs = mav.parse_buffer(data) or []
         # A UDP datagram carries whole frames: bytes left in the parser at its end are a truncated
         # frame (or garbage whose length field runs past the datagram). Drop them here so that
@@ -107,6 +130,60 @@ class Transport:
             mav.buf_index = 0
             mav.expected_length = 8  # pymavlink's initial HEADER_LEN_V1 + 2
         return msgs
+
+    def _recv_stream(self) -> tuple[list[Any], int] | None:
+        """One read of a stream cut into frames and garbage runs, each parsed as a datagram;
+        with the number of bytes read. None when nothing is waiting."""
+        framer = self.framer
+        assert framer is not None
+        data = self._read_stream(RX_STREAM_READ)
+        if not data:
+            return None
+        msgs: list[Any] = []
+        for _is_frame, chunk in framer.feed(data):
+            msgs.extend(self._parse_datagram(chunk))
+        return msgs, len(data)
+
+    def _read_stream(self, n: int) -> bytes | None:
+        """Up to ``n`` bytes of the stream, None if none is waiting (EOF of a TCP peer: counted
+        as ``link_closed``, logged; a ``tcpin:`` connection then listens for the next client)."""
+        if self._stream_eof:
+            return None
+        conn = self.conn
+        port = getattr(conn, "port", None)
+        if isinstance(port, socket.socket):
+            try:
+                data = port.recv(n)
+            except (BlockingIOError, InterruptedError):
+                return None
+            except OSError as exc:
+                if exc.errno in (errno.EAGAIN, errno.EWOULDBLOCK):
+                    return None
+                self._stream_closed(str(exc.strerror or exc))
+                return None
+            if not data:
+                self._stream_closed("closed by the peer")
+                return None
+            return data
+        data = conn.recv(n)  # a serial port (pyserial, non-blocking), or tcpin: accept first
+        return bytes(data) if data else None
+
+    def _stream_closed(self, why: str) -> None:
+        self.counters["link_closed"] = self.counters.get("link_closed", 0) + 1
+        log.warning("%s: stream connection lost: %s", self.name, why)
+        if self.framer is not None:
+            self.framer.reset()
+        conn = self.conn
+        listen = getattr(conn, "listen", None)
+        if isinstance(listen, socket.socket):  # tcpin: wait for the next client
+            try:
+                conn.port.close()
+            except Exception:  # noqa: BLE001
+                pass
+            conn.port = None
+            conn.fd = listen.fileno()
+        else:
+            self._stream_eof = True
 
     def send_raw(self, frame: bytes) -> bool:
         """Write a frame packed here (:class:`SetpointPacker`), keeping pymavlink's sequence count."""
@@ -138,16 +215,29 @@ class Transport:
         """
         out: list[Any] = []
         sock = self._udp_socket()
+        stream = self.framer is not None
         pending: list[Any] = []
         n = 0
+        nbytes = 0
         while True:
-            # between datagrams only (a datagram's frames are parsed together)
-            if not pending and (n >= self.max_drain or (deadline_s is not None and n
-                                                        and time.monotonic() >= deadline_s)):
+            # between datagrams (or a stream's reads) only: what one brought is parsed together
+            if not pending and (n >= self.max_drain or nbytes >= RX_BUDGET_BYTES
+                                or (deadline_s is not None and n and time.monotonic() >= deadline_s)):
                 self.counters["budget_exhausted"] += 1
                 break
             try:
-                if sock is not None:
+                if stream:
+                    if not pending:
+                        read = self._recv_stream()
+                        if read is None:
+                            break
+                        pending, got_bytes = read
+                        nbytes += got_bytes
+                        if not pending:
+                            n += 1
+                            continue
+                    msg = pending.pop(0)
+                elif sock is not None:
                     if not pending:
                         got = self._recv_udp(sock)
                         if got is None:
@@ -255,3 +345,11 @@ class Transport:
                 close()
             except Exception:  # noqa: BLE001
                 pass
+
+
+def _is_stream(conn: Any) -> bool:
+    """True for a pymavlink connection that carries a byte stream (:data:`STREAM_CLASSES`, or a
+    connection that says so with ``stream = True``)."""
+    if getattr(conn, "stream", False) is True:
+        return True
+    return any(c.__name__ in STREAM_CLASSES for c in type(conn).__mro__)

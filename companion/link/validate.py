@@ -120,8 +120,10 @@ def parse_odometry(msg: Any, now_wall_s: float, telemetry_s: float) -> DeckSampl
         raise Rejected("out_of_range")
     n = math.sqrt(sum(c * c for c in q))
     qn = [c / n for c in q] if abs(n - 1.0) <= QUAT_NORM_TOLERANCE else [1.0, 0.0, 0.0, 0.0]
+    w = [float(msg.rollspeed), float(msg.pitchspeed), float(msg.yawspeed)]
+    rates = np.array(w) if math.isfinite(sum(w)) and _max_abs(w) <= MAX_RATE_RAD_S else np.zeros(3)
     return DeckSample(int(msg.time_usec), np.array(p), np.array(v), np.array(qn), int(msg.quality), now_wall_s,
-                      telemetry_s)
+                      telemetry_s, rates_frd_rad_s=rates)
 
 
 def parse_heartbeat(msg: Any, now_wall_s: float) -> HeartbeatInfo:

@@ -193,6 +193,8 @@ class Persona:
         self._land_candidate_since_s: float | None = None
         self._takeoff_candidate_since_s: float | None = None
         self._took_off_since_arming = False
+        self._taking_off = False
+        """MAV_CMD_NAV_TAKEOFF accepted on the ground: the hold demand lifts off until airborne."""
         self._texts: list[tuple[int, str]] = []
         self.events: dict[str, int] = {}
 
@@ -292,6 +294,33 @@ class Persona:
         self._enter_land(view, now_s)
         return MAV_RESULT_ACCEPTED
 
+    TAKEOFF_HEIGHT_M = 2.5
+    """MAV_CMD_NAV_TAKEOFF's height when param7 is NaN (PX4's MIS_TAKEOFF_ALT default)."""
+
+    def command_takeoff(self, height_m: float, now_s: float, view: VehicleView) -> int:
+        """MAV_CMD_NAV_TAKEOFF (a ground station's, between sorties): armed on the ground, climb
+        to ``height_m`` above the take-off point (param7; simplification: relative, not AMSL),
+        then hold there in the hold mode (PX4: AUTO.TAKEOFF, then AUTO.LOITER,
+        ``src/modules/navigator/takeoff.cpp``; ArduCopter: ``Mode::do_user_takeoff`` of
+        ``ArduCopter/takeoff.cpp``, armed and ``land_complete`` in a mode with a user takeoff,
+        LOITER among them, holding where it ends). Simplification: the PX4 persona shows
+        AUTO.LOITER during the climb (no AUTO.TAKEOFF mode modelled). Disarmed:
+        TEMPORARILY_REJECTED; in the air or a height outside 0.5-100 m: DENIED."""
+        h = self.TAKEOFF_HEIGHT_M if math.isnan(height_m) else float(height_m)
+        if not math.isfinite(h) or not 0.5 <= h <= 100.0:
+            return MAV_RESULT_DENIED
+        if not self.armed:
+            self._say(MAV_SEVERITY_CRITICAL, "Takeoff denied: disarmed")
+            return MAV_RESULT_TEMPORARILY_REJECTED
+        if not self.landed:
+            return MAV_RESULT_DENIED
+        self._enter_hold(view, now_s)
+        self._hold_pos[2] = float(view.pos_ned_m[2]) - h
+        self._taking_off = True
+        self._say(MAV_SEVERITY_INFO, f"Takeoff to {h:.1f} m")
+        self._count("takeoff_commanded")
+        return MAV_RESULT_ACCEPTED
+
     def command_return(self, now_s: float, view: VehicleView) -> int:
         """MAV_CMD_NAV_RETURN_TO_LAUNCH: UNSUPPORTED unless the persona models a return mode."""
         return MAV_RESULT_UNSUPPORTED
@@ -340,6 +369,7 @@ class Persona:
 
     def _disarm(self, now_s: float, why: str) -> None:
         self.armed = False
+        self._taking_off = False
         self.in_failsafe = False
         self._say(MAV_SEVERITY_INFO, f"Disarmed ({why})")
         self._count("disarmed")
@@ -384,6 +414,7 @@ class Persona:
             self._count("landed")
         else:
             self._landed_since_s = None
+            self._taking_off = False
             self._took_off_since_arming = True
             self._say(MAV_SEVERITY_INFO, "Takeoff detected")
             self._count("takeoff")
@@ -407,7 +438,7 @@ class Persona:
         raise NotImplementedError
 
     def _hold_demand(self, view: VehicleView) -> Demand:
-        if self.landed:
+        if self.landed and not self._taking_off:
             return Demand(DemandKind.IDLE, q_sp_ned_to_frd=_level(self._hold_yaw))
         return Demand(DemandKind.HOLD, q_sp_ned_to_frd=_level(self._hold_yaw),
                       hold_pos_ned_m=_vec3(self._hold_pos), yaw_rad=self._hold_yaw,

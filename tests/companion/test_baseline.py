@@ -110,7 +110,8 @@ def test_integral_adds_minus_ki_times_the_integrated_error(setup):
     p = PIDGains(kp=6.0, ki=0.5, kd=3.5, integral_limit_m_s2=100.0)
     pid = PIDLandingController(p, gains, vehicle, profile, tmap, ())
     meas, ref = _meas_ref(1, np.random.default_rng(1))
-    meas = Measurement(*(np.asarray(getattr(meas, f.name))[0] for f in dataclasses.fields(meas)))
+    meas = Measurement(*(np.asarray(getattr(meas, f.name))[0] for f in dataclasses.fields(meas)
+                         if getattr(meas, f.name) is not None))  # the optional pad fields: None
     ref = Reference(10.0, 0.0, 0.0, 0.0)
     cmds = [pid.update(0.02 * k, meas, ref) for k in range(11)]
     e1 = float(cmds[0].e1_m)

@@ -28,6 +28,8 @@ GAINSET_FIELDS = {
     "delta_ship_m_s2", "delta_wind_m_s2", "u_max_m_s2", "noise_bound", "e1_max_m", "e2_max_m_s",
     "impulse_bound_n_s", "mass_kg", "sea_state", "wind_kt", "objective", "control_bound", "schema",
     "provenance", "path", "sha256",
+    # schema 2 (integral action); defaults for a schema-1 file
+    "k_integral", "integral_limit_m_s2", "u_feedback_m_s2", "control_rate_hz", "command_delay_s", "p_augmented",
 }
 
 
@@ -123,7 +125,7 @@ CASES = [
     ("tau", lambda d: _mutate(d, ["design", "tau"], [1.0, 1.0]), "P_nominal: certificate does not hold"),
     ("over-claimed bound", lambda d: _mutate(d, ["bounds", "e2_max_m_s"], 0.5), "smaller than the certified"),
     ("over-claimed impulse", lambda d: _mutate(d, ["bounds", "impulse_bound_n_s"], 0.3), "impulse_bound_n_s"),
-    ("schema", lambda d: _mutate(d, ["schema"], "shipdeck-gains/2"), "key schema"),
+    ("schema", lambda d: _mutate(d, ["schema"], "shipdeck-gains/3"), "key schema"),  # 2 is the integral schema
     ("missing K", lambda d: _mutate(d, ["K"], KeyError), "key K is missing"),
     ("missing design key", lambda d: _mutate(d, ["design", "alpha"], KeyError), "key design.alpha is missing"),
     ("K length", lambda d: _mutate(d, ["K"], [-1.0, -2.0, -3.0]), "key K: expected a list of 2"),

@@ -9,6 +9,7 @@ import pytest
 
 from companion.mav import mavlink2
 from sitl_bridge import fastpack as FP
+from sitl_bridge import lockstep as lockstep_mod
 from sitl_bridge import telemetry as telemetry_mod
 from sitl_bridge.cli import build, build_parser
 from sitl_bridge.links import Link
@@ -16,7 +17,8 @@ from sitl_bridge.links import Link
 M = mavlink2
 
 PACKERS = [FP.ATTITUDE, FP.ATTITUDE_QUATERNION, FP.LOCAL_POSITION_NED, FP.ODOMETRY,
-           FP.HEARTBEAT, FP.TIMESYNC, FP.ATTITUDE_TARGET, FP.EXTENDED_SYS_STATE, FP.SYS_STATUS]
+           FP.HEARTBEAT, FP.TIMESYNC, FP.ATTITUDE_TARGET, FP.EXTENDED_SYS_STATE, FP.SYS_STATUS,
+           FP.GLOBAL_POSITION_INT]
 
 INT_RANGES = {"uint8_t": (0, 255), "int8_t": (-128, 127), "uint16_t": (0, 65535),
               "int16_t": (-32768, 32767), "uint32_t": (0, 2**32 - 1),
@@ -170,7 +172,15 @@ def _wire(argv: list[str], signing: bool = False) -> list[bytes]:
     ["--clock", "selfstep", "--duration", "1.2", "--autopilot-type", "ardupilot"],
 ], ids=["px4-lockstep", "ardupilot-selfstep"])
 def test_server_wire_bytes_equal_with_and_without_the_fast_path(argv, monkeypatch):
-    argv = argv + ["--log-level", "warning"]
+    # Lockstep's hold at the start re-sends the t = 0 telemetry on the wall clock (every 10 ms
+    # at the most, until the first setpoint): by design, for a peer that takes its time to
+    # start. On a loaded machine a turn of the hold took over 10 ms now and then, one re-send
+    # more (and every later sequence number one up) in one of the two runs: the failure 1 in 3
+    # under load. The world and the telemetry after the hold do not depend on it (the hold
+    # re-sends with advance=False); here no re-send is due within a minute, and no frame's
+    # wait times out within 30 s, so the wire depends on the code paths only.
+    monkeypatch.setattr(lockstep_mod, "HOLD_MIN_INTERVAL_S", 60.0)
+    argv = argv + ["--log-level", "warning", "--lockstep-timeout", "30"]
     fast = _wire(argv)
     monkeypatch.setattr(telemetry_mod, "fast_ok", lambda mav: False)
     slow = _wire(argv)
@@ -180,7 +190,8 @@ def test_server_wire_bytes_equal_with_and_without_the_fast_path(argv, monkeypatc
     if "lockstep" in argv:
         assert {M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
                 M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, M.MAVLINK_MSG_ID_ODOMETRY,
-                M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_TIMESYNC} <= ids
+                M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_TIMESYNC,
+                M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT} <= ids
 
 
 def test_signed_server_takes_pymavlink_path():
@@ -188,3 +199,37 @@ def test_signed_server_takes_pymavlink_path():
                    signing=True)
     assert frames and all(d[2] & M.MAVLINK_IFLAG_SIGNED for d in frames)
     assert all(len(d) == 12 + d[1] + 13 for d in frames)
+
+
+def _after_the_hold(frames: list[bytes]) -> list[tuple[int, int, bytes]]:
+    """(sysid, msgid, payload) of every frame, the start instant's repetitions dropped (before
+    the first LOCAL_POSITION_NED after t = 0, a message of a system sent before; a repetition
+    carries the values at its turn of the hold: ATTITUDE_TARGET changes when a command is
+    handled there): what the world sends, without the hold's re-sends or the sequence numbers
+    they shift."""
+    out: list[tuple[int, int, bytes]] = []
+    seen: set[tuple[int, int]] = set()
+    held = True
+    for d in frames:
+        key = (d[5], d[7] | (d[8] << 8) | (d[9] << 16), bytes(d[10:10 + d[1]]))
+        if held and key[1] == M.MAVLINK_MSG_ID_LOCAL_POSITION_NED and \
+                int.from_bytes(key[2][:4].ljust(4, b"\x00"), "little") > 0:
+            held = False
+        if held and key[:2] in seen:
+            continue
+        seen.add(key[:2])
+        out.append(key)
+    return out
+
+
+def test_lockstep_wire_after_the_hold_does_not_depend_on_its_re_sends(monkeypatch):
+    """Lockstep's hold re-sends the t = 0 telemetry on the wall clock (a slow machine: more
+    re-sends); what follows the hold is the same, whatever the machine's speed."""
+    argv = ["--clock", "lockstep", "--duration", "1.5", "--log-level", "warning",
+            "--lockstep-timeout", "30"]
+    monkeypatch.setattr(lockstep_mod, "HOLD_MIN_INTERVAL_S", 60.0)
+    quiet = _wire(argv)  # no re-send: every turn of the hold within a minute
+    monkeypatch.setattr(lockstep_mod, "HOLD_MIN_INTERVAL_S", 0.0)
+    busy = _wire(argv + ["--speedup", "10000"])  # a re-send at every turn after the first
+    assert len(busy) > len(quiet)  # the hold did re-send
+    assert _after_the_hold(busy) == _after_the_hold(quiet)

@@ -9,8 +9,9 @@ is counted, the loop keeps its rate.
   the real world in OFFBOARD);
 * a stall check in selfstep: an input that never dries up does not stop the loop;
 * a flood of 10,000 datagrams per second over UDP loopback from another process while the
-  simulator runs in real time: the telemetry intervals measured at the sender stay within a
-  generous bound (p99 < 3x nominal: a behaviour check, not a benchmark).
+  simulator runs in real time: no stream instant is lost (every step in simulation time the
+  nominal one) and the clock keeps up (the frames sent in the flood's window cover at least
+  half of it): counts, not wall-clock intervals, which a loaded machine stretches.
 """
 
 from __future__ import annotations
@@ -410,12 +411,16 @@ def test_flood_of_10000_datagrams_per_second_keeps_the_telemetry_rate():
         wall = np.array([w for w, _ in rows])
         sim_ms = np.array([ms for _, ms in rows], dtype=float)
         assert np.all(np.diff(sim_ms) > 0)
-        intervals_ms = np.diff(wall) * 1e3
-        p99 = float(np.percentile(intervals_ms, 99))
-        nominal = float(np.median(np.diff(sim_ms)))
-        assert nominal == pytest.approx(nominal_ms, abs=1.0)
-        assert p99 < 3.0 * nominal, (mid, p99, nominal)
-        assert float(np.median(intervals_ms)) == pytest.approx(nominal, rel=0.25)
+        # counts, not wall-clock intervals (a loaded machine stretches those): no instant of
+        # the stream is lost to the flood (every step in simulation time is the nominal one,
+        # 1 ms physics grid), and the clock kept up: the frames sent in the flood's window
+        # cover at least half of it in simulation time (a server stalled by the flood falls
+        # behind, re-anchors, skips)
+        steps_ms = np.diff(sim_ms)
+        assert np.all(np.abs(steps_ms - nominal_ms) <= 1.0), (mid, sorted(set(steps_ms))[-5:])
+        window_ms = (wall[-1] - wall[0]) * 1e3
+        assert sim_ms[-1] - sim_ms[0] >= 0.5 * window_ms, (mid, sim_ms[-1] - sim_ms[0], window_ms)
+        assert len(rows) >= 0.5 * window_ms / nominal_ms, (mid, len(rows), window_ms)
     assert st_["rx_datagrams"] >= 0.5 * info["sent"]
     assert st_.get("rx_handler_errors", 0) == 0
     assert st_["rx_bad_crc"] > 0 and st_["rx_unknown_id"] > 0 and st_["rx_mavlink1"] > 0

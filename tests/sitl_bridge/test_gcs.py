@@ -74,12 +74,12 @@ def test_ardupilot_routes_by_learned_ids_and_forwards_the_gcs_heartbeat_to_the_c
 
 def test_gcs_url_is_validated(capsys):
     with pytest.raises(ConfigError, match="link URL"):
-        ServerConfig(gcs_url="tcp:127.0.0.1:14550")
+        ServerConfig(gcs_url="sctp:127.0.0.1:14550")  # (tcp: and serial ports are links too)
     assert ServerConfig(gcs_url="udpout:127.0.0.1:14550").gcs_url == "udpout:127.0.0.1:14550"
     assert ServerConfig().gcs_url is None  # off by default
-    assert cli.main(["--gcs-url", "tcp:127.0.0.1:14550", "--duration", "0.1"]) == 2
+    assert cli.main(["--gcs-url", "sctp:127.0.0.1:14550", "--duration", "0.1"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "tcp:127.0.0.1:14550" in err
+    assert err.count("\n") == 1 and "sctp:127.0.0.1:14550" in err
 
 
 def _types(link: LoopLink, src: tuple[int, int] | None = None) -> dict[str, int]:

@@ -485,7 +485,8 @@ def test_cli_defaults_record_and_clean_sigterm(tmp_path):
 @pytest.mark.parametrize("argv, text", [
     (["--clock", "warp"], "--clock"),
     (["--speedup", "0"], "speedup"),
-    (["--url", "tcp:127.0.0.1:5760"], "udpout:HOST:PORT"),
+    (["--url", "sctp:127.0.0.1:5760"], "udpout:HOST:PORT"),
+    (["--url", "/dev/ttyAMA0,12345"], "baud"),
     (["--sea-state", "12"], "sea-state"),
     (["--ship-sysid", "1"], "ship-sysid"),
     (["--duration", "abc"], "--duration"),

@@ -61,16 +61,18 @@ def run_batch(task: BatchTask, progress: Callable[[float], None] | None = None) 
 
     wall0 = time.perf_counter()
     vehicle = load_vehicle()
-    profile = load_profile()
+    profile = load_profile(task.profile)
     gains: GainSet = load_gain_file(resolve_gain_file(task.gain_file, task.sea))
     sea, wind_m_s = _sea_and_wind(task.sea, task.wind_kt)
     b = int(task.batch)
     est = task.persona if task.estimator_error == "persona" else task.estimator_error
     world = World(WorldConfig(vehicle=vehicle, sea=sea, deck_mode=task.deck, wind_mean_m_s=wind_m_s,
                               seed=task.world_seed, estimator_error=estimator_error_preset(est)), batch=b)
-    pt = PersonaThrust(task.persona, vehicle)
+    pt = PersonaThrust(task.persona, vehicle, hover_thrust_error=task.hover_thrust_error)
     pid = PIDGains(**task.pid) if task.pid else None
     ctrl = make_controller(task.controller, gains, vehicle, profile, pt.thrust_mapping(vehicle.mass_kg), (b,), pid=pid)
+    if task.integral == "off" and getattr(ctrl, "integral", None) is not None:
+        ctrl.integral = None  # the same K_1, K_2 without the integrator: the paper's law
     seq = BatchLanding(profile, vehicle, ctrl, b)
 
     n_sub = int(round(world.config.physics_rate_hz / profile.control_rate_hz))
@@ -135,6 +137,9 @@ def run_batch(task: BatchTask, progress: Callable[[float], None] | None = None) 
             "gain_file": task.gain_file, "deck": task.deck, "attempts": int(seq.attempts[i]),
             "sim_time_s": float(series.time_s[-1]),
             "track_mean_e1_m": _track_mean(series.e1_m[:, i], series.phase[:, i]),
+            "integral": task.integral if getattr(gains, "k_integral", 0.0) != 0.0 else "none",
+            "hover_thrust_error": task.hover_thrust_error, "hover_thrust_param": pt.hover,
+            "hover_thrust_true": pt.hover_true,
         }
         for key in METRIC_KEYS:
             v = met[key][i]

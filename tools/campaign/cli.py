@@ -17,9 +17,10 @@ from tools.campaign.results import write_outputs, write_summary_json
 from tools.campaign.runner import run_tasks
 from tools.campaign.spec import ESTIMATOR_ERROR_CHOICES, MAX_WORKERS, PROG, CampaignSpec
 
-REPORT_COLUMNS = ("sea_state", "persona", "controller", "gain_file", "landings", "success_rate", "impulse_median_n_s",
-                  "impulse_p99_n_s", "impulse_max_n_s", "impulse_bound_n_s", "landings_with_wave_off", "deck_strikes",
-                  "share_inside_p_noise_mean")
+REPORT_COLUMNS = ("sea_state", "persona", "controller", "gain_file", "integral", "hover_thrust_error", "landings",
+                  "success_rate", "impulse_median_n_s", "impulse_p99_n_s", "impulse_max_n_s", "impulse_bound_n_s",
+                  "landings_with_wave_off", "deck_strikes", "share_inside_p_noise_mean", "thrust_saturation_share_mean",
+                  "track_height_offset_median_m", "track_height_offset_max_m")
 """The summary columns printed at the end of a run."""
 
 
@@ -41,7 +42,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--personas", default="px4", help="comma list of px4, ardupilot")
     p.add_argument("--controllers", default="ie", help="comma list of ie (invariant ellipsoid), pid (baseline)")
     p.add_argument("--gains", default="paper",
-                   help="comma list of gain files: 'paper' (gains/paper_ss6.yaml), 'matched' (gains/files/ssN.yaml), or paths")
+                   help="comma list of gain files: 'paper' (gains/paper_ss6.yaml), 'matched' (gains/files/ssN.yaml), "
+                        "'integral' (gains/files/ssN_integral.yaml, schema 2), or paths")
     p.add_argument("--batch", type=int, default=125, help="landings per vectorised batch")
     p.add_argument("--workers", type=int, default=MAX_WORKERS, help=f"worker processes (at most {MAX_WORKERS}; 1: in this process)")
     p.add_argument("--dask", default=None, metavar="tcp://HOST:PORT", help="run the batches on this Dask scheduler")
@@ -55,6 +57,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--estimator-error", choices=ESTIMATOR_ERROR_CHOICES, default="off",
                    help="the autopilot's estimator error (sitl_bridge.estimator_error): off, the px4 or "
                         "ardupilot defaults, or persona (each cell's persona's own)")
+    p.add_argument("--hover-thrust-error", default="0", metavar="F[,F...]",
+                   help="comma list of fractions: the persona's hover parameter is the true hover thrust times 1 + F")
+    p.add_argument("--profile", default=None, metavar="F",
+                   help="landing profile (default: the paper's; e.g. relative_estimator: true, touchdown_rule: predicted)")
+    p.add_argument("--integral", default="on", metavar="on[,off]",
+                   help="fly schema-2 gain files with (on) and/or without (off) their integrator, same seeds")
     return p
 
 
@@ -71,7 +79,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     spec = CampaignSpec(n=a.n, seed=a.seed, seas=_csv_list(a.sea_states), personas=_csv_list(a.personas),
                         controllers=_csv_list(a.controllers), gain_files=_csv_list(a.gains), batch=a.batch,
                         horizon_s=a.horizon, full_horizon=a.full_horizon, deck=a.deck, wind_kt=a.wind_kt,
-                        estimator_error=a.estimator_error)
+                        estimator_error=a.estimator_error, integral=_csv_list(a.integral), profile=a.profile)
+    try:
+        spec.hover_thrust_errors = [float(x) for x in _csv_list(a.hover_thrust_error)]
+    except ValueError:
+        print(f"{PROG}: error: --hover-thrust-error {a.hover_thrust_error!r}: expected comma-separated fractions",
+              file=sys.stderr)
+        return 2
     try:
         tasks = spec.tasks()
     except (ConfigError, OSError, ValueError) as exc:

@@ -17,8 +17,9 @@ from tools.landing_metrics import METRIC_KEYS
 CSV_COLUMNS: tuple[str, ...] = (
     "landing", "seed", "world_seed", "batch_index", "member", "sea_state", "wind_kt", "persona", "controller",
     "gain_file", "deck", *METRIC_KEYS, "attempts", "sim_time_s", "track_mean_e1_m",
+    "integral", "hover_thrust_error", "hover_thrust_param", "hover_thrust_true",
 )
-TEXT_COLUMNS = ("sea_state", "persona", "controller", "gain_file", "deck", "final_phase")
+TEXT_COLUMNS = ("sea_state", "persona", "controller", "gain_file", "deck", "final_phase", "integral")
 """Columns :func:`read_csv` keeps as text."""
 
 

@@ -25,6 +25,7 @@ PROG = "campaign"
 MAX_WORKERS = 2
 PERSONAS = ("px4", "ardupilot")
 SEA_CHOICES = ("paper", "3", "4", "5", "6", "7")
+INTEGRAL_CHOICES = ("on", "off")
 ESTIMATOR_ERROR_CHOICES = ("off", "px4", "ardupilot", "persona")
 
 
@@ -55,6 +56,14 @@ class BatchTask:
     estimator_error: str = "off"
     """The autopilot's estimator error: ``off``, ``px4``, ``ardupilot`` or ``persona`` (the
     batch's persona's own defaults, :mod:`sitl_bridge.estimator_error`)."""
+    profile: str | None = None
+    """A landing profile file (None: the paper's); e.g. ``relative_estimator: true``."""
+    hover_thrust_error: float = 0.0
+    """The persona's hover parameter (MPC_THR_HOVER / MOT_THST_HOVER) is the true hover thrust
+    times ``1 + hover_thrust_error`` (what the companion reads; the world flies the true one)."""
+    integral: str = "on"
+    """``on``: the gain file's law; ``off``: a schema-2 file flown without its integrator (the
+    same ``K_1``, ``K_2``: the paper's law), for the side-by-side comparison on the same seeds."""
 
     @property
     def world_seed(self) -> int:
@@ -68,6 +77,9 @@ def resolve_gain_file(spec: str, sea: str) -> Path:
         return default_gain_file_path()
     if spec == "matched":
         return default_gain_file_path() if sea == "paper" else sea_state_gain_file_path(int(sea))
+    if spec == "integral":  # the integral-action design of the sea state (paper: sea state 6's)
+        base = sea_state_gain_file_path(6 if sea == "paper" else int(sea))
+        return base.with_name(base.stem + "_integral.yaml")
     return Path(spec)
 
 
@@ -89,6 +101,9 @@ class CampaignSpec:
     wind_kt: float | None = None
     pid: dict[str, float] | None = None
     estimator_error: str = "off"
+    hover_thrust_errors: Sequence[float] = (0.0,)
+    profile: str | None = None
+    integral: Sequence[str] = ("on",)
 
     def validate(self) -> None:
         """Every option in range and every gain file loadable, else :class:`CampaignError` (or the
@@ -115,10 +130,20 @@ class CampaignSpec:
         if self.estimator_error not in ESTIMATOR_ERROR_CHOICES:
             raise CampaignError(f"--estimator-error {self.estimator_error!r}: expected one of "
                                 f"{', '.join(ESTIMATOR_ERROR_CHOICES)}")
+        for h in self.hover_thrust_errors:
+            if not -0.6 <= float(h) <= 0.6:
+                raise CampaignError(f"--hover-thrust-error {h!r}: expected fractions in -0.6..0.6")
+        for i in self.integral:
+            if i not in INTEGRAL_CHOICES:
+                raise CampaignError(f"--integral {i!r}: expected on or off")
         for gspec in self.gain_files:
             for s in self.seas:
                 path = resolve_gain_file(gspec, s)
                 load_gain_file(path)  # a bad file fails here, once, with its one-line message
+        if self.profile is not None:
+            from companion.profile import load_profile
+
+            load_profile(self.profile)  # likewise
 
     def tasks(self) -> list[BatchTask]:
         """The batches, cell by cell (sea, gain file, persona, controller), after :meth:`validate`."""
@@ -130,18 +155,20 @@ class CampaignSpec:
                 if pid is None and "pid" in self.controllers:
                     g = load_gain_file(resolve_gain_file(gspec, s))
                     pid = tune_pid(float(g.u_max_m_s2)).as_dict()
-                for p in self.personas:
-                    for c in self.controllers:
-                        first = 0
-                        j = 0
-                        while first < self.n:
-                            bsz = min(self.batch, self.n - first)
-                            out.append(BatchTask(seed=self.seed, sea=s, persona=p, controller=c, gain_file=gspec,
-                                                 batch=bsz, batch_index=j, first_landing=first,
-                                                 horizon_s=self.horizon_s, full_horizon=self.full_horizon,
-                                                 deck=self.deck, wind_kt=self.wind_kt,
-                                                 pid=pid if c == "pid" else None,
-                                                 estimator_error=self.estimator_error))
-                            first += bsz
-                            j += 1
+                cells = [(p, c, h, i) for p in self.personas for c in self.controllers
+                         for h in self.hover_thrust_errors for i in self.integral]
+                for p, c, h, integ in cells:
+                    first = 0
+                    j = 0
+                    while first < self.n:
+                        bsz = min(self.batch, self.n - first)
+                        out.append(BatchTask(seed=self.seed, sea=s, persona=p, controller=c, gain_file=gspec,
+                                             batch=bsz, batch_index=j, first_landing=first,
+                                             horizon_s=self.horizon_s, full_horizon=self.full_horizon,
+                                             deck=self.deck, wind_kt=self.wind_kt,
+                                             pid=pid if c == "pid" else None,
+                                             estimator_error=self.estimator_error, profile=self.profile,
+                                             hover_thrust_error=float(h), integral=integ))
+                        first += bsz
+                        j += 1
         return out

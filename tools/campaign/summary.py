@@ -17,11 +17,13 @@ def numbers(rows: Sequence[dict[str, Any]], key: str) -> np.ndarray:
 
 def summarize(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     """Per (sea state, persona, controller, gain file): counts, rates and impulse percentiles."""
-    groups: dict[tuple[str, str, str, str], list[dict[str, Any]]] = {}
+    groups: dict[tuple[str, str, str, str, str, float], list[dict[str, Any]]] = {}
     for r in rows:
-        groups.setdefault((str(r["sea_state"]), str(r["persona"]), str(r["controller"]), str(r["gain_file"])), []).append(r)
+        key = (str(r["sea_state"]), str(r["persona"]), str(r["controller"]), str(r["gain_file"]),
+               str(r.get("integral", "none")), float(r.get("hover_thrust_error") or 0.0))
+        groups.setdefault(key, []).append(r)
     out = []
-    for (sea, persona, ctrl, gfile), rs in sorted(groups.items()):
+    for (sea, persona, ctrl, gfile, integ, herr), rs in sorted(groups.items()):
         imp = numbers(rs, "touchdown_impulse_n_s")
         bound = numbers(rs, "impulse_bound_n_s")
         ok = ~np.isnan(imp)
@@ -36,7 +38,8 @@ def summarize(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
             return float(np.nanmean(v)) if np.isfinite(v).any() else math.nan
 
         out.append({
-            "sea_state": sea, "persona": persona, "controller": ctrl, "gain_file": gfile, "landings": len(rs),
+            "sea_state": sea, "persona": persona, "controller": ctrl, "gain_file": gfile, "integral": integ,
+            "hover_thrust_error": herr, "landings": len(rs),
             "touched_down": int(ok.sum()), "success_rate": float(succ.mean()),
             "within_bound_rate": float(within.sum() / len(rs)),
             "impulse_median_n_s": pct(50), "impulse_p99_n_s": pct(99), "impulse_max_n_s": float(np.max(imp[ok])) if ok.any() else math.nan,
@@ -52,6 +55,12 @@ def summarize(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
             "share_inside_p_noise_tight_mean": mean("share_inside_p_noise_tight"),
             "max_abs_e2_m_s_max": float(np.nanmax(numbers(rs, "max_abs_e2_m_s"))) if np.isfinite(numbers(rs, "max_abs_e2_m_s")).any() else math.nan,
             "thrust_saturation_share_mean": mean("thrust_saturation_share"),
+            "thrust_saturation_share_max": float(np.nanmax(numbers(rs, "thrust_saturation_share")))
+            if np.isfinite(numbers(rs, "thrust_saturation_share")).any() else math.nan,
+            "track_height_offset_median_m": float(np.nanmedian(np.abs(numbers(rs, "track_mean_e1_m"))))
+            if np.isfinite(numbers(rs, "track_mean_e1_m")).any() else math.nan,
+            "track_height_offset_max_m": float(np.nanmax(np.abs(numbers(rs, "track_mean_e1_m"))))
+            if np.isfinite(numbers(rs, "track_mean_e1_m")).any() else math.nan,
             "lateral_error_at_touchdown_median_m": float(np.nanmedian(numbers(rs, "lateral_error_at_touchdown_m"))) if ok.any() else math.nan,
             "mean_pitch_deg_mean": mean("mean_pitch_deg"),
         })

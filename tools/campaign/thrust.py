@@ -42,7 +42,7 @@ class PersonaThrust:
     (MPC_THR_HOVER / MOT_THST_HOVER), the value the companion reads over the parameter protocol.
     """
 
-    def __init__(self, kind: str, vehicle: VehicleParams, sysid: int = 1) -> None:
+    def __init__(self, kind: str, vehicle: VehicleParams, sysid: int = 1, hover_thrust_error: float = 0.0) -> None:
         from sitl_bridge.personas import AttitudeSetpoint, DemandKind, VehicleView, make_persona
 
         try:
@@ -53,6 +53,12 @@ class PersonaThrust:
         self.persona = persona = make_persona(kind, vehicle, sysid)
         for name, bits in ap.required_param_bits:
             persona.params.set(name, float(int(persona.params[name]) | bits))
+        self.hover_true = float(persona.params[ap.hover_param])
+        if hover_thrust_error != 0.0:  # the parameter differs from the true hover thrust (a real aircraft)
+            want = self.hover_true * (1.0 + float(hover_thrust_error))
+            if not persona.params.set(ap.hover_param, want):
+                raise CampaignError(f"--hover-thrust-error {hover_thrust_error!r}: {ap.hover_param} = {want:.3f} is "
+                                    f"outside the firmware's range")
         self.hover = check_hover(float(persona.params[ap.hover_param]), ap.hover_param)
         self.hover_param = ap.hover_param
         self.type_mask = ap.type_mask
