@@ -19,6 +19,7 @@ SIGTERM or the landing's end): if flying, the safe setpoint and the hold mode (b
 then the outcome is recorded and every log closed."""
 from __future__ import annotations
 
+import gc
 import logging
 import math
 import time
@@ -198,6 +199,7 @@ class Daemon:
         self._start_wall = self.clock()
         self.phase_times = PhaseTimes(0.0, self._start_wall)
         record_identity(self.logs, self.cfg.gains, self.cfg.identity)
+        gc.freeze()  # the set-up's objects out of the collector's full passes (issue 15)
         try:
             while not self.phase.terminal and not self._stop_requested:
                 if max_wall_s is not None and self.clock() - self._start_wall > max_wall_s:
@@ -205,12 +207,12 @@ class Daemon:
                     break
                 self.step()
         finally:
+            gc.unfreeze()
             self.shutdown()
         return self.exit_code if self.exit_code is not None else ExitCode.ERROR
 
     def step(self, wait_s: float = 0.05) -> None:
-        """One loop iteration: wait for input (bounded), read it for at most ``rx_budget_ms``,
-        handle it, service link and task, report health when due."""
+        """One loop iteration: wait for input (bounded), read it (``rx_budget_ms``), handle it, service, report."""
         self.link.wait_readable(wait_s)
         ticked = False
         for ev in self.link.poll(self.profile.rx_budget_ms * 1e-3):
@@ -232,11 +234,9 @@ class Daemon:
             # repetitions are stale to the link, and the world waits for this first setpoint)
             self._tick(self.link.position)
         if self._health.due(now, self.profile.health_period_s):
-            self._health.send(self.link, self.logs, {
-                "wall_s": now - (self._start_wall or now), "phase": self.phase.value, "ticks": self.ticks,
-                "tick_errors": self.tick_errors})
-        # without a tick, only the wall-clock rules (link loss, deadlines) can fire: evaluate them
-        # every 50 ms, not on every datagram (the frame's LOCAL_POSITION_NED may be on its way)
+            self._health.send(self.link, self.logs, {"wall_s": now - (self._start_wall or now), "phase": self.phase.value,
+                                                     "ticks": self.ticks, "tick_errors": self.tick_errors})
+        # without a tick, only the wall-clock rules (link loss, deadlines) can fire: every 50 ms, not per datagram
         if not ticked and now - self._last_eval_wall >= 0.05:
             self._evaluate(now, at_tick=False)
         if ticked:

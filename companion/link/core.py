@@ -95,6 +95,8 @@ class CompanionLink(ReceiveMixin, TransactionsMixin, HealthMixin):
         self.commands_in: deque[Any] = deque(maxlen=16)
         """COMMAND_LONGs from another system addressed to the companion (its system and component
         id), oldest first: the service's landing requests (:mod:`companion.service`); bounded."""
+        for t in self.transports:
+            t.skip = self.skip_kind  # ignored ids counted without a decode (companion.link.fastpath)
 
     # -- transports ----------------------------------------------------------------------------
 

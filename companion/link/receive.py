@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from companion.autopilot import MAV_AUTOPILOT_INVALID, AutopilotKind
+from companion.link.fastpath import SkippedFrame
 from companion.link.samples import AttitudeSample, DeckSample, HeartbeatInfo, PositionSample
 from companion.link.validate import (
     MAVLINK1_ACCEPTED_IDS,
@@ -30,6 +31,7 @@ from companion.link.validate import (
     parse_local_position,
     parse_odometry,
 )
+from companion.mav import mavlink2  # type: ignore[attr-defined, unused-ignore]
 
 if TYPE_CHECKING:
     from collections import deque
@@ -39,6 +41,19 @@ if TYPE_CHECKING:
     from companion.link.transport import Transport
 
 log = logging.getLogger("companion.link")  # the package's one logger, as before the split
+
+_ID = {name: int(getattr(mavlink2, "MAVLINK_MSG_ID_" + name)) for name in (
+    "LOCAL_POSITION_NED", "ATTITUDE_QUATERNION", "HEARTBEAT", "EXTENDED_SYS_STATE", "COMMAND_ACK", "PARAM_VALUE",
+    "GPS_GLOBAL_ORIGIN", "STATUSTEXT", "ODOMETRY", "GLOBAL_POSITION_INT", "ATTITUDE", "FOLLOW_TARGET",
+    "COMMAND_LONG")}
+AUTOPILOT_READ_IDS = frozenset(_ID[n] for n in ("LOCAL_POSITION_NED", "ATTITUDE_QUATERNION", "HEARTBEAT",
+                                                "EXTENDED_SYS_STATE", "COMMAND_ACK", "PARAM_VALUE",
+                                                "GPS_GLOBAL_ORIGIN", "STATUSTEXT"))
+"""The ids :meth:`ReceiveMixin._from_autopilot` reads; the autopilot's others are ``unhandled``."""
+SHIP_READ_IDS = frozenset(_ID[n] for n in ("ODOMETRY", "GLOBAL_POSITION_INT", "ATTITUDE", "FOLLOW_TARGET",
+                                           "HEARTBEAT"))
+"""The ids :meth:`ReceiveMixin._from_ship` may read (whatever the deck source); others ``unhandled``."""
+_COMMAND_LONG_ID = _ID["COMMAND_LONG"]
 
 _BEACON_HANDLERS = {"GLOBAL_POSITION_INT": "on_position", "ATTITUDE": "on_attitude",
                     "FOLLOW_TARGET": "on_follow_target"}
@@ -117,7 +132,35 @@ class ReceiveMixin:
                 events.append(ev)
         return [e for e in events if e.kind != "skipped"]
 
+    def skip_kind(self, src_sys: int, src_comp: int, msg_id: int) -> str | None:
+        """The ignored kind :meth:`_dispatch` would give a frame from this source with this id
+        (a dialect id) without reading its fields, or None if it reads the frame: the rule of the
+        transports' fast path (:mod:`companion.link.fastpath`), which then skips its decode.
+        Mirrors the order of :meth:`_dispatch` (tests/companion/test_link_fastpath.py holds the
+        two equal for every id of the dialect); off while a pre-flight observer watches."""
+        if self.rx_observers:
+            return None
+        cfg = self.cfg
+        if src_sys == cfg.vehicle_system_id and src_comp == cfg.autopilot_component_id:
+            return None if msg_id in AUTOPILOT_READ_IDS else "unhandled"
+        if src_sys == cfg.ship_system_id:
+            return None if msg_id in SHIP_READ_IDS else "unhandled"
+        if src_sys == cfg.vehicle_system_id and src_comp == cfg.companion_component_id:
+            return "own_echo"
+        return None if msg_id == _COMMAND_LONG_ID else "foreign"
+
+    def _skipped(self, msg: SkippedFrame, now: float) -> None:
+        """A frame the fast path did not decode (CRC checked): liveness and its ignored kind,
+        as :meth:`_dispatch` counts it."""
+        cfg = self.cfg
+        if msg.src_sys == cfg.vehicle_system_id and msg.src_comp == cfg.autopilot_component_id:
+            self.last_autopilot_rx_s = now
+        self.ignored[msg.kind] += 1
+
     def _dispatch(self, msg: Any, now: float) -> LinkEvent | None:
+        if msg.__class__ is SkippedFrame:
+            self._skipped(msg, now)
+            return None
         try:
             mtype = msg.get_type()
             src_sys = msg.get_srcSystem()

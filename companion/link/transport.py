@@ -23,6 +23,7 @@ from collections.abc import Callable, Collection
 from typing import Any
 
 from companion.errors import ConfigError, LinkError
+from companion.link.fastpath import SkipRule, split_frames
 from companion.link.stream import StreamFramer
 from companion.link.validate import BAD_DATA_REASONS, frame_msg_id
 from companion.signing import PX4_UNSIGNED_ALLOWED, SigningMonitor, setup_signing
@@ -61,6 +62,12 @@ class Transport:
         self.framer: StreamFramer | None = StreamFramer() if _is_stream(conn) else None
         """The stream's framer (None: not a stream connection)."""
         self._stream_eof = False
+        self.skip: SkipRule | None = None
+        """The link's rule for frames it ignores (set by :class:`companion.link.CompanionLink`):
+        with it, ignored ids are counted without being decoded; None: every frame decoded."""
+        self._skip_now: SkipRule | None = None
+        self._sock_of: Any = None
+        self._sock: socket.socket | None = None
 
     @property
     def mav(self) -> Any:
@@ -92,9 +99,12 @@ class Transport:
     def _udp_socket(self) -> socket.socket | None:
         """The socket of a pymavlink UDP connection (``mavudp``), for the fast receive path."""
         port = getattr(self.conn, "port", None)
-        if isinstance(port, socket.socket) and port.type == socket.SOCK_DGRAM and hasattr(self.conn, "clients"):
-            return port
-        return None
+        if port is self._sock_of:  # the answer for this port object, found once
+            return self._sock
+        self._sock_of = port
+        ok = isinstance(port, socket.socket) and port.type == socket.SOCK_DGRAM and hasattr(self.conn, "clients")
+        self._sock = port if ok else None
+        return self._sock
 
     def _recv_udp(self, sock: socket.socket) -> list[Any] | None:
         """One datagram parsed straight with ``conn.mav.parse_buffer`` (pymavlink's mavutil layer
@@ -117,8 +127,14 @@ class Transport:
 
     def _parse_datagram(self, data: bytes) -> list[Any]:
         """The messages of one datagram (or one chunk of a stream's framer), the parser reset
-        after it: bytes left over are a truncated frame, counted."""
+        after it: bytes left over are a truncated frame, counted. Whole unsigned MAVLink 2
+        frames take the fast path (:mod:`companion.link.fastpath`: ignored ids not decoded)."""
         mav = self.conn.mav
+        skip = self._skip_now
+        if skip is not None:
+            fast = split_frames(data, mav, skip)
+            if fast is not None:
+                return fast
         msgs = mav.parse_buffer(data) or []
         # A UDP datagram carries whole frames: bytes left in the parser at its end are a truncated
         # frame (or garbage whose length field runs past the datagram). Drop them here so that
@@ -130,6 +146,15 @@ class Transport:
             mav.buf_index = 0
             mav.expected_length = 8  # pymavlink's initial HEADER_LEN_V1 + 2
         return msgs
+
+    def _fast_ok(self, mav: Any) -> bool:
+        """The fast path's conditions: signing off (a signed link decodes every frame, signature
+        checked), pymavlink's robust parser with no callback and nothing half-parsed."""
+        if self.signing is not None or getattr(getattr(mav, "signing", None), "secret_key", None) is not None:
+            return False
+        buf = getattr(mav, "buf", None)
+        return (buf is not None and getattr(mav, "buf_index", -1) == len(buf)
+                and getattr(mav, "robust_parsing", False) is True and getattr(mav, "callback", 0) is None)
 
     def _recv_stream(self) -> tuple[list[Any], int] | None:
         """One read of a stream cut into frames and garbage runs, each parsed as a datagram;
@@ -215,6 +240,8 @@ class Transport:
         """
         out: list[Any] = []
         sock = self._udp_socket()
+        # the fast path's conditions hold for the whole drain (the parser is empty between datagrams)
+        self._skip_now = self.skip if self.skip is not None and self._fast_ok(self.conn.mav) else None
         stream = self.framer is not None
         pending: list[Any] = []
         n = 0

@@ -1,0 +1,113 @@
+"""The receive fast path: a datagram cut into whole MAVLink 2 frames, ignored ids never decoded.
+
+A real-time landing brings some 350 frames a second, more than half of them ids the companion
+does not use (PX4's ATTITUDE at 100 Hz, GLOBAL_POSITION_INT, its own ODOMETRY, TIMESYNC,
+SYS_STATUS, ...). pymavlink's ``parse_buffer`` runs its byte parser and a full decode (field
+unpacking, reordering, a message object) on each; that was some 40 % of the companion's CPU.
+
+:func:`split_frames` walks a datagram (or a stream framer's chunk) frame by frame from the
+MAVLink 2 header alone (marker, length, flags: bytes 0..2; source 5..6; id 7..9). A frame the
+link ignores by its source and id (``skip(src_sys, src_comp, msg_id)``, the link's rule,
+:meth:`companion.link.receive.ReceiveMixin.skip_kind`) becomes a :class:`SkippedFrame` after its
+CRC (with the id's CRC_EXTRA) is checked: a corrupt one goes the full way and is counted as bad,
+as before. Every other frame is decoded by pymavlink's own ``MAVLink.decode`` (CRC, signature,
+fields) without the byte parser's per-call bookkeeping, a decode error becoming pymavlink's
+BAD_DATA as its robust parser makes it. Anything else (MAVLink 1, a signed frame, incompatible
+flags, garbage, a truncated tail) returns None: the caller parses the whole datagram the
+ordinary way, so that every odd case keeps its one, tested, path.
+
+Used only with signing off (a signed link parses everything, so that no frame is accepted
+without its signature) and with no pymavlink callback; :class:`companion.link.transport.Transport`
+checks both.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Callable
+from typing import Any
+
+from companion.mav import mavlink2  # type: ignore[attr-defined, unused-ignore]
+
+_MAP: dict[int, Any] = mavlink2.mavlink_map
+_CRC: Any = mavlink2.x25crc
+_BadData: Any = mavlink2.MAVLink_bad_data
+_MAVError: Any = mavlink2.MAVError
+_CRC16 = struct.Struct("<H")
+
+SkipRule = Callable[[int, int, int], "str | None"]
+"""``(src_sys, src_comp, msg_id)`` -> the ignored kind (``rx_ignored``) of a frame the link does
+not use, or None for a frame it reads."""
+
+
+class SkippedFrame:
+    """A well-formed frame (CRC checked) the link ignores, not decoded: what the receive path
+    needs of it (source, id, the ignored kind) and its bytes for the telemetry log."""
+
+    __slots__ = ("src_sys", "src_comp", "msg_id", "kind", "frame")
+
+    def __init__(self, src_sys: int, src_comp: int, msg_id: int, kind: str, frame: bytes):
+        self.src_sys = src_sys
+        self.src_comp = src_comp
+        self.msg_id = msg_id
+        self.kind = kind
+        self.frame = frame
+
+    def get_type(self) -> str:
+        return str(_MAP[self.msg_id].msgname)
+
+    def get_msgId(self) -> int:  # noqa: N802 - pymavlink's name
+        return self.msg_id
+
+    def get_srcSystem(self) -> int:  # noqa: N802
+        return self.src_sys
+
+    def get_srcComponent(self) -> int:  # noqa: N802
+        return self.src_comp
+
+    def get_msgbuf(self) -> bytes:
+        return self.frame
+
+
+def crc_ok(frame: bytes, msg_id: int) -> bool:
+    """The frame's CRC-16/MCRF4XX over header and payload with the id's CRC_EXTRA (unsigned)."""
+    crc = _CRC(frame[1:-2] + bytes((_MAP[msg_id].crc_extra,))).crc
+    return bool(crc == _CRC16.unpack_from(frame, len(frame) - 2)[0])
+
+
+def split_frames(data: bytes, mav: Any, skip: SkipRule) -> list[Any] | None:
+    """The messages of ``data`` if it is a run of whole unsigned MAVLink 2 frames, else None.
+
+    Ignored frames (by ``skip``, CRC valid) are :class:`SkippedFrame`; the others decoded with
+    ``mav.decode`` (pymavlink's ``MAVLink``; its receive counters kept as its parser keeps them).
+    """
+    n = len(data)
+    off = 0
+    spans: list[tuple[int, int]] = []
+    while off < n:
+        if n - off < 12 or data[off] != 0xFD or data[off + 2] != 0:  # v2, no flags (unsigned)
+            return None
+        end = off + 12 + data[off + 1]
+        if end > n:
+            return None
+        spans.append((off, end))
+        off = end
+    out: list[Any] = []
+    for a, b in spans:
+        frame = data[a:b]
+        msg_id = frame[7] | (frame[8] << 8) | (frame[9] << 16)
+        mav.total_bytes_received += b - a
+        if msg_id in _MAP:
+            kind = skip(frame[5], frame[6], msg_id)
+            if kind is not None and crc_ok(frame, msg_id):
+                mav.total_packets_received += 1
+                out.append(SkippedFrame(frame[5], frame[6], msg_id, kind, frame))
+                continue
+        try:
+            m = mav.decode(bytearray(frame))
+        except _MAVError as reason:
+            m = _BadData(bytearray(frame), reason.message)
+            mav.total_receive_errors += 1
+        mav.total_packets_received += 1
+        out.append(m)
+    return out
