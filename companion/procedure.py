@@ -105,6 +105,8 @@ class LandingProcedure:
         self._prev_vz = np.full(b, np.nan)
         self._prev_thrust = np.full(b, np.nan)
         self._prev_tilt = np.ones(b)
+        self._prev_integral = np.zeros(b)  # the integral action's share of the previous command (m/s^2)
+        self.law: Any = None  # the controller of the last enter(): its integral feeds the contact detector
         self._push_f = np.full(b, np.nan)
         self._rel_h_f = np.full(b, np.nan)
         self.td = (tdr.TouchdownProcedure(tdr.TouchdownParams.from_profile(profile, vehicle), b)
@@ -292,18 +294,16 @@ class LandingProcedure:
     def accumulate(self, t: float, dt: float, meas: Measurement, cmd: Command, live: np.ndarray) -> None:
         """After a command: the contact observer, the ellipsoid timer, the climb's completion.
 
-        Contact: the low-passed height above the pad (DESCEND, live deck) is at most
-        ``touchdown_height_m`` and the low-passed push ``h_ddot - (T_prev c_prev / m - g)``
-        (h_ddot from the telemetry's vz, T c the previous command's vertical thrust) is at least
-        ``touchdown_force_m_s2``; both filters ``x <- x + k (x_new - x)``, k = min(1, dt / tau).
-
-        One landing (B = 1, the daemon's) goes through :meth:`_accumulate_one` in plain floats
-        (numpy's per-call overhead was most of this method's time there); this array code is the
-        reference, and ``tests/companion/test_single_path.py`` holds the two equal."""
+        Contact: in DESCEND the low-passed height above the live pad is at most ``touchdown_height_m``
+        and the low-passed push ``h_ddot - (T c / m - g - i)`` of the previous command (h_ddot from vz;
+        i: the integral action's share, ``law.state.heave_integral_m_s2``, an offset the vehicle does
+        not feel such as a wrong hover parameter; 0 without) at least ``touchdown_force_m_s2``; filters
+        ``x <- x + k (x_new - x)``, k = min(1, dt / tau). B = 1: :meth:`_accumulate_one`, floats."""
+        hi = getattr(getattr(self.law, "state", None), "heave_integral_m_s2", 0.0)  # law: enter()'s
         if self.td is not None:  # the touchdown rule: wait in the hold, commit
             self.td.step(t, dt, self.codes == _DESCEND, t - self.track_t0, self._descent, cmd.e1_m, cmd.e2_m_s)
         if self.b == 1 and self.single_path:
-            self._accumulate_one(t, dt, meas, cmd, live)
+            self._accumulate_one(t, dt, meas, cmd, live, float(np.ravel(hi)[0]))
             return
         p = self.p
         b = self.b
@@ -323,7 +323,7 @@ class LandingProcedure:
             if upd.any():
                 with np.errstate(invalid="ignore"):
                     h_ddot = -(vz - self._prev_vz) / dt
-                    push = h_ddot - (self._prev_thrust * self._prev_tilt / self.vehicle.mass_kg - GRAVITY_M_S2)
+                    push = h_ddot - (self._prev_thrust * self._prev_tilt / self.vehicle.mass_kg - GRAVITY_M_S2 - self._prev_integral)
                     first = upd & np.isnan(self._push_f)
                     self._push_f = np.where(first, push,
                                             np.where(upd, self._push_f + k * (push - self._push_f), self._push_f))
@@ -331,6 +331,7 @@ class LandingProcedure:
         td = c == _CODE[Phase.TOUCHDOWN]
         self._prev_thrust = np.where(td, np.nan, np.asarray(cmd.thrust_n, dtype=float).reshape(b))
         self._prev_tilt = np.asarray(cmd.tilt_cos, dtype=float).reshape(b).copy()
+        self._prev_integral = np.broadcast_to(np.asarray(hi, dtype=float), (b,)).copy()
         zone = desc & np.isfinite(rel_h)
         with np.errstate(invalid="ignore"):
             self._rel_h_f = np.where(zone, np.where(np.isnan(self._rel_h_f), rel_h,
@@ -350,7 +351,7 @@ class LandingProcedure:
     """B = 1 through the plain-float methods (:meth:`_accumulate_one`, :meth:`_reference_one`);
     False: the array code, the reference, which the tests compare them with."""
 
-    def _accumulate_one(self, t: float, dt: float, meas: Measurement, cmd: Command, live: np.ndarray) -> None:
+    def _accumulate_one(self, t: float, dt: float, meas: Measurement, cmd: Command, live: np.ndarray, i_m_s2: float) -> None:
         """:meth:`accumulate` at B = 1 in floats (the same operations)."""
         p = self.p
         c = int(self.codes[0])
@@ -367,12 +368,13 @@ class LandingProcedure:
             pvz, pth = float(self._prev_vz[0]), float(self._prev_thrust[0])
             if not (math.isnan(pvz) or math.isnan(pth)):
                 h_ddot = -(vz - pvz) / dt
-                push = h_ddot - (pth * float(self._prev_tilt[0]) / self.vehicle.mass_kg - GRAVITY_M_S2)
+                push = h_ddot - (pth * float(self._prev_tilt[0]) / self.vehicle.mass_kg - GRAVITY_M_S2 - float(self._prev_integral[0]))
                 push_f = float(self._push_f[0])
                 self._push_f[0] = push if math.isnan(push_f) else push_f + k * (push - push_f)
         self._prev_vz[0] = vz
         self._prev_thrust[0] = math.nan if c == _TOUCHDOWN else float(np.ravel(cmd.thrust_n)[0])
         self._prev_tilt[0] = float(np.ravel(cmd.tilt_cos)[0])
+        self._prev_integral[0] = i_m_s2
         if desc and math.isfinite(rel_h):
             rf = float(self._rel_h_f[0])
             rf = rel_h if math.isnan(rf) else rf + k * (rel_h - rf)
@@ -407,6 +409,7 @@ class LandingProcedure:
         (the received deck, NaN where missing), ``deck_ok`` whether its deck data are fresh,
         ``controller`` the law whose ``monitor.attraction_time_s`` gives eq. 28's time."""
         self.set_phase(i, phase)
+        self.law = controller
         p = self.p
         if self.td is not None and phase in (Phase.CLIMB, Phase.TRACK, Phase.WAVE_OFF, Phase.LINK_LOST):
             self.td.restart(i, controller.k if phase is Phase.TRACK else None)

@@ -22,6 +22,8 @@ from pathlib import Path
 from companion.params import DATA_DIR, load_params, param
 
 PAPER_PROFILE_PATH: Path = DATA_DIR / "profile_paper.yaml"
+BEYOND_PROFILE_PATH: Path = DATA_DIR / "profile_beyond.yaml"
+"""The paper's profile with issue 14's relative-state estimator and predicted touchdown rule on."""
 
 
 @dataclass(frozen=True)
