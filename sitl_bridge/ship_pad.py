@@ -19,12 +19,16 @@ position, velocity, attitude and body rates relative to the pad (``R^T (x - P_pa
 ``R^T (v - V_pad - w x (x - P_pad))``, ``q_pad^-1 (x) q``, ``omega - R_b^T w``), so that each foot's
 penetration is its depth below the tilted pad plane and its sliding speed is relative to the
 deck point under it; the lowest foot touches first. The force comes back to NED as ``R F``; the
-moment is in the vehicle's body axes either way.
+moment is in the vehicle's body axes either way. For one vehicle the world hands the contact
+the pad at each step on Python floats (:func:`pad_contact_rows_one`: the B = 1 reference, what
+the contact reads of :func:`pad_pose`, which the tests hold to it at 1e-12), made only when the
+contact is evaluated (:meth:`ShipContact.set_source`).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,7 +39,7 @@ from companion.params import VehicleParams
 from sitl_bridge.gear import ContactParams, GearContact
 from sitl_bridge.ship import ShipTrack
 
-__all__ = ["PadPose", "ShipContact", "pad_pose", "pad_pose_one"]
+__all__ = ["PadPose", "ShipContact", "pad_contact_rows_one", "pad_pose", "pad_pose_one"]
 
 Array = NDArray[np.float64]
 
@@ -138,24 +142,44 @@ class ShipContact:
         self._zero_z = np.zeros(batch)
         self._zero_v = np.zeros((3, batch))
         self._rows: list[tuple[float, ...]] | None = None
+        self._make_pose: Callable[[], PadPose] | None = None
+        self._make_rows: Callable[[], list[tuple[float, ...]]] | None = None
 
     def set_pose(self, pose: PadPose) -> None:
         """The pad's pose at the physics steps of the chunk about to run (index k = 0..n)."""
-        self._pose = pose
-        self._rows = None
-        if self.batch == 1:  # the one-vehicle float path: each step's pose as one tuple of floats
-            k = pose.pos_ned_m.shape[0]
-            flat = np.concatenate([pose.pos_ned_m.reshape(k, 3), pose.vel_ned_m_s.reshape(k, 3),
-                                   pose.rot_deck_to_ned.reshape(k, 9), pose.q_ned_to_deck.reshape(k, 4),
-                                   pose.omega_ned_rad_s.reshape(k, 3)], axis=1)
-            self._rows = [tuple(r) for r in flat.tolist()]
+        self._pose, self._rows, self._make_pose, self._make_rows = pose, None, None, None
+
+    def set_source(self, make_pose: Callable[[], PadPose],
+                   make_rows: Callable[[], list[tuple[float, ...]]] | None = None) -> None:
+        """The chunk's pad, made when first needed: the pose (:meth:`forces_cm`) and, for one
+        vehicle, its rows on floats (:meth:`forces_scalar`; :func:`pad_contact_rows_one`, the
+        B = 1 reference; without ``make_rows`` they come from the pose)."""
+        self._pose, self._rows, self._make_pose, self._make_rows = None, None, make_pose, make_rows
+
+    def _pose_now(self) -> PadPose:
+        if self._pose is None:
+            assert self._make_pose is not None, "set_pose or set_source before forces"
+            self._pose = self._make_pose()
+        return self._pose
+
+    def _rows_now(self) -> list[tuple[float, ...]]:
+        if self._rows is None:
+            if self._make_rows is not None:
+                self._rows = self._make_rows()
+            else:  # each step's pose as one tuple of floats
+                pose = self._pose_now()
+                k = pose.pos_ned_m.shape[0]
+                flat = np.concatenate([pose.pos_ned_m.reshape(k, 3), pose.vel_ned_m_s.reshape(k, 3),
+                                       pose.rot_deck_to_ned.reshape(k, 9), pose.q_ned_to_deck.reshape(k, 4),
+                                       pose.omega_ned_rad_s.reshape(k, 3)], axis=1)
+                self._rows = [tuple(r) for r in flat.tolist()]
+        return self._rows
 
     def forces_cm(self, x: Array, k: int, force_out: Array, moment_out: Array
                   ) -> tuple[NDArray[np.bool_], Array, Array]:
         """Force (3, B) NED and moment (3, B) FRD of the pad at step k of the chunk on the
         vehicles ``x`` (17, B); returns (touching, deepest penetration, closing speed (B,))."""
-        pose = self._pose
-        assert pose is not None, "set_pose before forces"
+        pose = self._pose if self._pose is not None else self._pose_now()
         r = pose.rot_deck_to_ned[k]  # (3, 3, B)
         d = x[0:3] - pose.pos_ned_m[k]
         xr = self._xr
@@ -175,9 +199,9 @@ class ShipContact:
         """:meth:`forces_cm` for one vehicle on Python floats (the same transform, then the gear's
         generated one-vehicle law): (force NED x3, moment FRD x3, touching, deepest penetration,
         closing speed)."""
-        assert self._rows is not None, "set_pose before forces (batch 1)"
+        rows = self._rows if self._rows is not None else self._rows_now()
         (p0, p1, p2, u0, u1, u2, r00, r01, r02, r10, r11, r12, r20, r21, r22, a0, a1, a2, a3,
-         w0, w1, w2) = self._rows[k]
+         w0, w1, w2) = rows[k]
         d0, d1, d2 = xs[0] - p0, xs[1] - p1, xs[2] - p2
         v0 = xs[3] - u0 - (w1 * d2 - w2 * d1)
         v1 = xs[4] - u1 - (w2 * d0 - w0 * d2)
@@ -271,3 +295,57 @@ def pad_pose_one(track: ShipTrack, t_s: float, val: list[float], der: list[float
         omega_ned_rad_s=col(w_ned), omega_frd_rad_s=col(wb), euler_rad=col((ph, th, ps)),
         ship_pos_ned_m=col(p), ship_vel_ned_m_s=col(v), eta_m=np.array([[val[6]]]),
     )
+
+
+def pad_contact_rows_one(track: ShipTrack, t0_s: float, dt_s: float, val: list[list[float]],
+                         der: list[list[float]],
+                         lever_frd_m: tuple[float, float, float], z_g_m: float) -> list[tuple[float, ...]]:
+    """What the contact needs of the pad at ``t0 + k dt`` for one ship, k = 0..len(val) - 1, on
+    Python floats: per step (position NED x3, velocity NED x3, the rotation deck-to-NED row-major
+    x9, ``q_ned_to_deck`` x4, the deck's rate NED x3). The formulas of :func:`pad_pose` without
+    the accelerations (and the quaternion by the formula of :func:`companion.frames.quat_from_euler`,
+    on floats); ``val``/``der`` the 7 channels' values and rates per step. THE reference for
+    B = 1 (the world's one-vehicle path); ``tests/sitl_bridge/test_ship_pad.py`` holds
+    :func:`pad_pose` to it at 1e-12."""
+    u, r_turn, psi00 = track.speed_m_s, track.turn_rate_rad_s, track.course_rad
+    n0, e0 = track.start_ne_m
+    cos00, sin00 = math.cos(psi00), math.sin(psi00)
+    lx, ly, lz = lever_frd_m
+    cos, sin = math.cos, math.sin
+    rows: list[tuple[float, ...]] = []
+    straight = r_turn == 0.0
+    psi0, c0, s0 = psi00, cos00, sin00  # straight: psi00 + 0 t is psi00 exactly
+    for k in range(len(val)):
+        t = t0_s + dt_s * k
+        if straight:
+            pn, pe = n0 + u * t * cos00, e0 + u * t * sin00
+        else:
+            psi0 = psi00 + r_turn * t
+            c0, s0 = cos(psi0), sin(psi0)
+            rad = u / r_turn
+            pn, pe = n0 + rad * (s0 - sin00), e0 + rad * (cos00 - c0)
+        vn, ve = u * c0, u * s0
+        su, sw, hv, ph, th, yw = val[k][:6]
+        sud, swd, hvd, phd, thd, ywd = der[k][:6]
+        ps = psi0 + yw
+        psd = r_turn + ywd
+        cf, sf, ct, st, cp, sp = cos(ph), sin(ph), cos(th), sin(th), cos(ps), sin(ps)
+        r00, r01, r02 = cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf
+        r10, r11, r12 = sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf
+        r20, r21, r22 = -st, ct * sf, ct * cf
+        b0, b1, b2 = phd - psd * st, thd * cf + psd * sf * ct, -thd * sf + psd * cf * ct
+        w0 = r00 * b0 + r01 * b1 + r02 * b2
+        w1 = r10 * b0 + r11 * b1 + r12 * b2
+        w2 = r20 * b0 + r21 * b1 + r22 * b2
+        ix, iy = sud - r_turn * sw, swd + r_turn * su
+        h0 = r00 * lx + r01 * ly + r02 * lz
+        h1 = r10 * lx + r11 * ly + r12 * lz
+        h2 = r20 * lx + r21 * ly + r22 * lz
+        cr, sr, cq, sq, cy, sy = cos(0.5 * ph), sin(0.5 * ph), cos(0.5 * th), sin(0.5 * th), cos(0.5 * ps), sin(0.5 * ps)
+        rows.append((pn + c0 * su - s0 * sw + h0, pe + s0 * su + c0 * sw + h1, -z_g_m - hv + h2,
+                     vn + c0 * ix - s0 * iy + (w1 * h2 - w2 * h1), ve + s0 * ix + c0 * iy + (w2 * h0 - w0 * h2),
+                     -hvd + (w0 * h1 - w1 * h0),
+                     r00, r01, r02, r10, r11, r12, r20, r21, r22,
+                     cr * cq * cy + sr * sq * sy, sr * cq * cy - cr * sq * sy,
+                     cr * sq * cy + sr * cq * sy, cr * cq * sy - sr * sq * cy, w0, w1, w2))
+    return rows

@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from sitl_bridge.deck import DeckHeave
 from sitl_bridge.ship import ShipPreset, ShipTrack, ship_preset
 from sitl_bridge.ship_motion import N_CHANNELS, ShipWaves
-from sitl_bridge.ship_pad import PadPose, ShipContact, pad_pose, pad_pose_one
+from sitl_bridge.ship_pad import PadPose, ShipContact, pad_contact_rows_one, pad_pose, pad_pose_one
 from sitl_bridge.ship_rao import load_rao_table, rao_table_path
 from sitl_bridge.wind import Wind
 from sitl_bridge.world_config import WorldConfig
@@ -174,7 +174,12 @@ class WorldShip:
         assert self._pending is not None
         t0, n, (val, der, dd) = self._pending
         t: Array = t0 + self.dt_s * np.arange(n + 1, dtype=float)
-        self.contact.set_pose(self._pose(t, val, der, dd))
+        make_rows = None
+        if self.batch == 1:  # one vehicle on floats (the B = 1 reference): steps 0..n - 1
+            def make_rows() -> list[tuple[float, ...]]:
+                return pad_contact_rows_one(self.track, t0, self.dt_s, val[:n].tolist(), der[:n].tolist(),
+                                            self._lever_t, self.z_g_m)
+        self.contact.set_source(lambda: self._pose(t, val, der, dd), make_rows)
 
     def at(self, t_s: float) -> PadPose:
         """The pad's pose at one time (K = 1), exact (no interpolation)."""

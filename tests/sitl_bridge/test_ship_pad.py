@@ -12,7 +12,7 @@ from companion.params import load_vehicle
 from sitl_bridge.gear import ContactParams, GearContact
 from sitl_bridge.ship import ShipTrack, ship_preset
 from sitl_bridge.ship_motion import N_CHANNELS, ShipWaves
-from sitl_bridge.ship_pad import PadPose, ShipContact, pad_pose, pad_pose_one
+from sitl_bridge.ship_pad import PadPose, ShipContact, pad_contact_rows_one, pad_pose, pad_pose_one
 from sitl_bridge.ship_rao import load_rao_table, rao_table_path
 
 LEVER = np.array([-45.0, 3.0, -3.5])
@@ -193,3 +193,60 @@ def test_the_float_contact_equals_the_array_contact_on_a_tilted_turning_pad() ->
     assert np.allclose(one[0:3], f[:, 0], rtol=1e-12, atol=1e-9)
     assert np.allclose(one[3:6], m[:, 0], rtol=1e-12, atol=1e-9)
     assert one[7] == pytest.approx(pen[0]) and one[8] == pytest.approx(vrel[0])
+
+
+@pytest.mark.parametrize("turn_deg_s", [0.0, -1.5])
+def test_the_one_ship_contact_rows_are_the_array_pose(turn_deg_s: float) -> None:
+    """The B = 1 reference (floats) against :func:`pad_pose` (numpy) at 21 steps of a chunk, to
+    1e-12 (numpy's einsum and trig may differ from math in the last bit), and the contact's rows
+    made from either."""
+    track = ShipTrack.make(12.0, -50.0, turn_deg_s, (1.0, 2.0), ship_preset("frigate"))
+    t0, dt = 7.3, 1e-3
+    t = t0 + dt * np.arange(21, dtype=float)
+    v, d, a = _synthetic(t)
+    ref = pad_pose(track, t, (v, d, a), LEVER, 1.2)
+    rows = np.array(pad_contact_rows_one(track, t0, dt, v[:, :, 0].tolist(), d[:, :, 0].tolist(),
+                                         tuple(LEVER.tolist()), 1.2))
+    want = np.concatenate([ref.pos_ned_m[..., 0], ref.vel_ned_m_s[..., 0], ref.rot_deck_to_ned[..., 0].reshape(21, 9),
+                           ref.q_ned_to_deck[..., 0], ref.omega_ned_rad_s[..., 0]], axis=1)
+    assert rows.shape == (21, 22)
+    np.testing.assert_allclose(rows, want, rtol=0, atol=1e-12)
+    assert np.linalg.norm(rows[:, 3:5], axis=1).min() > 5.0 and np.abs(rows[:, 19:22]).max() > 1e-3  # a moving, turning pad
+    # the contact takes either: the same forces on a vehicle at the pad
+    vp = load_vehicle()
+    x = np.zeros(17)
+    x[0:3] = rows[4, 0:3] + np.array([0.2, -0.1, -vp.landing_gear_height_m + 0.01])
+    x[3:6] = rows[4, 3:6] + np.array([0.1, 0.0, 0.3])
+    x[6:10] = quat_from_euler(0.05, -0.03, 0.4)
+    out = []
+    for src in ("pose", "rows"):
+        sc = ShipContact(vp, ContactParams(), 1)
+        if src == "pose":
+            sc.set_pose(ref)
+        else:
+            sc.set_source(lambda: ref, lambda: [tuple(r) for r in rows.tolist()])
+        out.append(sc.forces_scalar(x.tolist(), 4))
+    assert out[0][6] and out[1][6]
+    np.testing.assert_allclose(out[0][:6], out[1][:6], rtol=1e-9, atol=1e-9)
+
+
+def test_the_contact_makes_the_pose_only_when_asked() -> None:
+    sc = ShipContact(load_vehicle(), ContactParams(), 2)
+    made: list[int] = []
+    track = ShipTrack.make(10.0, 0.0, 0.0, (0.0, 0.0), ship_preset("frigate"))
+    t = np.array([1.0, 1.001])
+    pose = pad_pose(track, t, tuple(np.repeat(m, 2, axis=2) for m in _synthetic(t)), LEVER, 1.0)  # type: ignore[arg-type]
+
+    def make() -> PadPose:
+        made.append(1)
+        return pose
+
+    sc.set_source(make)
+    assert not made
+    x = np.zeros((17, 2))
+    x[6] = 1.0
+    x[2] = -50.0  # far above the pad
+    f, m = np.zeros((3, 2)), np.zeros((3, 2))
+    touching, _, _ = sc.forces_cm(x, 1, f, m)
+    sc.forces_cm(x, 0, f, m)
+    assert made == [1] and not touching.any() and not f.any()

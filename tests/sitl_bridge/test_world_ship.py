@@ -94,6 +94,19 @@ def test_a_landed_vehicle_rides_the_moving_tilting_deck(backend: str, batch: int
     assert np.all(np.linalg.norm(tr.pos_ned_m - d.pad_pos_ned_m, axis=1) < 0.5)
 
 
+def test_one_vehicle_on_the_deck_floats_and_numpy_agree() -> None:
+    """B = 1: the scalar backend (the pad's rows on floats, the reference) against the numpy
+    backend (the array pose), a vehicle riding the rolling deck for 1 s."""
+    out = []
+    for backend in ("scalar", "numpy"):
+        w = World(_cfg(start="landed", backend=backend, wave_from_deg=80.0, ship_turn_rate_deg_s=1.0), batch=1)
+        sp = InnerSetpoint.level(1, thrust_n=0.0)
+        for _ in range(50):
+            w.step(sp, 20)
+        out.append(w.truth().pos_ned_m.copy())
+    assert np.abs(out[0] - out[1]).max() < 1e-7
+
+
 def test_the_cheap_top_bound_is_the_pose_s_top_and_vertical_speed() -> None:
     # the chunk's may_touch bound comes from the heave, roll and pitch alone: equal to the pose's
     for batch in (3, 1):  # the array form and the float form
