@@ -293,6 +293,23 @@ def load_gain_file(path: str | Path, *, rtol: float = ellipsoid.DEFAULT_RTOL) ->
             raise rd.fail(f"key {name}: certificate does not hold with K and {tau_key[name]}: "
                           f"{c.describe_failure()}")
 
+    e1, e2, imp, mass = _read_bounds(rd, data, mats)
+
+    prov = rd.mapping(rd.get(data, "provenance"), "provenance")
+    return GainSet(
+        k=_ro(k), p_nominal=_ro(mats["P_nominal"]), p_noise=_ro(mats["P_noise"]),
+        p_noise_tight=_ro(mats["P_noise_tight"]), alpha=alpha, tau=tau, tau_noise=tau_noise,
+        tau_noise_tight=tau_tight, delta_ship_m_s2=d_ship, delta_wind_m_s2=d_wind,
+        u_max_m_s2=float(u_max), noise_bound=_ro(noise_bound), e1_max_m=e1, e2_max_m_s=e2,
+        impulse_bound_n_s=imp, mass_kg=mass, sea_state=sea, wind_kt=wind_kt, objective=objective,
+        control_bound=control_bound, schema=str(schema),
+        provenance=types.MappingProxyType(dict(prov)), path=p.resolve(), sha256=digest,
+    )
+
+
+def _read_bounds(rd: _Reader, data: Mapping[str, Any], mats: Mapping[str, Array]) -> tuple[float, float, float, float]:
+    """The file's ``bounds`` (e1, e2, impulse, mass), each checked against what the certified
+    noise ellipsoids give (their (e1, e2) entries: the paper's 2x2 and the augmented 3x3 alike)."""
     bounds = rd.mapping(rd.get(data, "bounds"), "bounds")
     e1 = rd.number(rd.get(bounds, "e1_max_m", "bounds."), "bounds.e1_max_m", gt=0.0, unit="m")
     e2 = rd.number(rd.get(bounds, "e2_max_m_s", "bounds."), "bounds.e2_max_m_s", gt=0.0, unit="m/s")
@@ -308,17 +325,7 @@ def load_gain_file(path: str | Path, *, rtol: float = ellipsoid.DEFAULT_RTOL) ->
         raise rd.fail(f"key bounds.e2_max_m_s: {e2!r} m/s is smaller than the certified {e2_cert:.6g} m/s")
     if imp < mass * e2 * slack:
         raise rd.fail(f"key bounds.impulse_bound_n_s: {imp!r} N s is below mass_kg * e2_max_m_s = {mass * e2:.6g} N s")
-
-    prov = rd.mapping(rd.get(data, "provenance"), "provenance")
-    return GainSet(
-        k=_ro(k), p_nominal=_ro(mats["P_nominal"]), p_noise=_ro(mats["P_noise"]),
-        p_noise_tight=_ro(mats["P_noise_tight"]), alpha=alpha, tau=tau, tau_noise=tau_noise,
-        tau_noise_tight=tau_tight, delta_ship_m_s2=d_ship, delta_wind_m_s2=d_wind,
-        u_max_m_s2=float(u_max), noise_bound=_ro(noise_bound), e1_max_m=e1, e2_max_m_s=e2,
-        impulse_bound_n_s=imp, mass_kg=mass, sea_state=sea, wind_kt=wind_kt, objective=objective,
-        control_bound=control_bound, schema=str(schema),
-        provenance=types.MappingProxyType(dict(prov)), path=p.resolve(), sha256=digest,
-    )
+    return e1, e2, imp, mass
 
 
 def _check_spd(rd: _Reader, name: str, pm: Array) -> None:
@@ -380,21 +387,7 @@ def _load_integral(rd: _Reader, data: Mapping[str, Any], design: Mapping[str, An
         if not c.ok:
             raise rd.fail(f"key {name}: augmented certificate does not hold with K, K_integral and "
                           f"{tau_key[name]}: {c.describe_failure()}")
-    bounds = rd.mapping(rd.get(data, "bounds"), "bounds")
-    e1 = rd.number(rd.get(bounds, "e1_max_m", "bounds."), "bounds.e1_max_m", gt=0.0, unit="m")
-    e2 = rd.number(rd.get(bounds, "e2_max_m_s", "bounds."), "bounds.e2_max_m_s", gt=0.0, unit="m/s")
-    imp = rd.number(rd.get(bounds, "impulse_bound_n_s", "bounds."), "bounds.impulse_bound_n_s", gt=0.0, unit="N s")
-    mass = rd.number(rd.get(bounds, "mass_kg", "bounds."), "bounds.mass_kg", gt=0.0, unit="kg")
-    assert e1 is not None and e2 is not None and imp is not None and mass is not None
-    e1_cert = min(math.sqrt(mats[n][0, 0]) for n in ("P_noise", "P_noise_tight"))
-    e2_cert = min(math.sqrt(mats[n][1, 1]) for n in ("P_noise", "P_noise_tight"))
-    slack = 1.0 - 1e-9
-    if e1 < e1_cert * slack:
-        raise rd.fail(f"key bounds.e1_max_m: {e1!r} m is smaller than the certified {e1_cert:.6g} m")
-    if e2 < e2_cert * slack:
-        raise rd.fail(f"key bounds.e2_max_m_s: {e2!r} m/s is smaller than the certified {e2_cert:.6g} m/s")
-    if imp < mass * e2 * slack:
-        raise rd.fail(f"key bounds.impulse_bound_n_s: {imp!r} N s is below mass_kg * e2_max_m_s = {mass * e2:.6g} N s")
+    e1, e2, imp, mass = _read_bounds(rd, data, mats)
     prov = rd.mapping(rd.get(data, "provenance"), "provenance")
     proj = {n: _ro(ellipsoid.project(mats[n])) for n in mats}
     return GainSet(
