@@ -56,6 +56,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ship", metavar="URL", default=None,
                    help="ship deck reference connection [default: the autopilot's link]")
     p.add_argument("--gains", metavar="FILE", default=None, help="gain file [gains/paper_ss6.yaml]")
+    p.add_argument("--pad-sensor", metavar="URL", default=None,
+                   help="the downward camera's LANDING_TARGET link, udpin:HOST:PORT (needs a profile with pad_sensor: "
+                        "true; companion/pad_sensor.py) [none]")
     p.add_argument("--accept-gains-outside-limits", action="store_true",
                    help="fly a gain file whose closed loop the control rate cannot carry or whose noise-driven "
                         "command exceeds the thrust margin (experts; companion.gain_fit) [refuse it]")
@@ -218,6 +221,11 @@ def _load(args: argparse.Namespace) -> dict[str, Any]:
     check_gain_limits(gains, vehicle, profile.control_rate_hz,
                       accept_outside_limits=bool(getattr(args, "accept_gains_outside_limits", False))
                       or bool(getattr(args, "check", False)))
+    from companion.gain_fit import check_estimator_loop
+
+    # with the relative estimator on, the file's certificate must cover the loop with the filter inside
+    check_estimator_loop(gains, profile, accept_outside_limits=bool(getattr(args, "accept_gains_outside_limits", False))
+                         or bool(getattr(args, "check", False)))
     if abs(gains.mass_kg - vehicle.mass_kg) > MASS_TOLERANCE * vehicle.mass_kg:
         raise ConfigError(f"{gains_path}: made for a {gains.mass_kg:g} kg vehicle, but {vehicle_path} says "
                           f"{vehicle.mass_kg:g} kg (expected within {MASS_TOLERANCE:.0%}: its impulse bound would not hold)")
@@ -226,6 +234,9 @@ def _load(args: argparse.Namespace) -> dict[str, Any]:
         logging.getLogger(__name__).warning(
             "gain file u_max %.2f m/s^2 exceeds what the vehicle gives at the tilt limit (%.2f m/s^2)",
             gains.u_max_m_s2, u_avail)
+    from companion.pad_sensor import check_pad_sensor_options
+
+    check_pad_sensor_options(getattr(args, "pad_sensor", None), profile, str(getattr(args, "mode", "once")))
     key = load_signing_key(args.signing_key) if args.signing_key else None
     kind = AutopilotKind.parse(args.autopilot_type)
     files = {"gains": (str(gains_path), gains.sha256), "vehicle": (str(vehicle_path), sha256_of(vehicle_path)),
@@ -315,6 +326,15 @@ def main(argv: list[str] | None = None) -> int:
         from companion.tasks.home import HomeOnPad
 
         link.service_hooks.append(HomeOnPad(link, profile.home_on_pad_period_s, lambda: daemon.phase.commanding))
+    pad_rx = None
+    if args.pad_sensor is not None:  # the pad camera's LANDING_TARGET, fused by the estimator (companion/pad_sensor.py)
+        from companion.pad_sensor import attach_pad_sensor
+
+        try:
+            pad_rx = attach_pad_sensor(args.pad_sensor, profile, link, lambda: getattr(daemon.controller, "estimator", None))
+        except (ConfigError, LinkError) as exc:
+            sys.stderr.write(f"companion: error: {exc}\n")
+            return int(ExitCode.LINK)
 
     def on_signal(signum: int, _frame: Any) -> None:
         daemon.request_stop(f"signal {signal.Signals(signum).name}")
@@ -338,6 +358,8 @@ def main(argv: list[str] | None = None) -> int:
         for t in (ap, ship):
             if t is not None:
                 t.close()
+        if pad_rx is not None:
+            pad_rx.close()
     if code == ExitCode.LANDED:
         td = daemon.touchdown or {}
         print(f"companion: landed at t = {td.get('t_s', float('nan')):.2f} s, e2 = {td.get('e2_m_s', float('nan')):.3f} m/s, "

@@ -38,6 +38,7 @@ class CompanionFile:
     mode: str = param("-", default="once", choices=MODES)
     autopilot: str = param("-", default="", doc="pymavlink URL or serial device,baud")
     ship: str = param("-", default="")
+    pad_sensor: str = param("-", default="", doc="the pad camera's LANDING_TARGET link, udpin:HOST:PORT (companion/pad_sensor.py)")
     gains: str = param("-", default="")
     vehicle: str = param("-", default="")
     profile: str = param("-", default="")

@@ -152,7 +152,11 @@ def deck_ok(link: CompanionLink, profile: LandingProfile) -> np.ndarray:
 
 
 def raw_measurement(link: CompanionLink) -> Measurement:
-    """The latest telemetry and deck as received (NaN where none yet)."""
+    """The latest telemetry and deck as received (NaN where none yet). With the pad sensor on
+    (``companion --pad-sensor``) its fixes are read first (``companion.pad_sensor``)."""
+    pad_poll = getattr(link, "pad_sensor_poll", None)
+    if pad_poll is not None:
+        pad_poll()
     pos, att, deck = link.position, link.attitude, link.deck
     nan3 = np.full(3, np.nan)
     return Measurement(np.asarray(pos.pos_ned_m, dtype=float) if pos is not None else nan3,

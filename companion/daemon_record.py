@@ -19,6 +19,7 @@ import numpy as np
 
 from companion import frames
 from companion.link import MAV_SEVERITY_WARNING
+from companion.logs import TICK_FIELDS
 
 if TYPE_CHECKING:
     from companion.control.law import Command, LandingController, Reference
@@ -57,6 +58,88 @@ def record_tick(logs: RunLogs | None, link: CompanionLink, t: float, pos: Positi
     command and reference. ``idle``: a touchdown tick, whose law output is not flown."""
     if logs is None or logs.ticks is None:
         return
+    if logs.ticks.fields is TICK_FIELDS:
+        logs.ticks.write_line(tick_line(link, t, pos, cmd, valid, latency_us, phase, attempt, idle, ref, yaw_hold))
+    else:
+        logs.ticks.write(tick_row(link, t, pos, cmd, valid, latency_us, phase, attempt, idle, ref, yaw_hold))
+
+
+_CMD_FIELDS = ("deck_m", "e1_m", "e2_m_s", "v_nominal", "v_noise", "u_m_s2", "thrust_n", "thrust", "q_w", "q_x",
+               "q_y", "q_z", "roll_sp_deg", "pitch_sp_deg", "yaw_sp_deg", "rate_x", "rate_y", "rate_z",
+               "lat_err_n_m", "lat_err_e_m", "wind_est_n_m_s2", "wind_est_e_m_s2")
+_FLAG_FIELDS = ("tilt_limited", "thrust_saturated", "thrust_clipped", "valid")
+_TEXT_FIELDS = ("phase",)
+_INT_FIELDS = ("time_boot_ms", "attempt")
+_TEMPLATES: dict[tuple[bool, bool, bool, bool], str] = {}
+
+
+def _template(has_cmd: bool, has_ref: bool, has_att: bool, has_deck: bool) -> str:
+    """The ``%`` template of a ``ticks.csv`` line with these columns filled (the others empty):
+    ``%.6g`` for a float (what ``format(v, ".6g")`` writes, ``nan`` and ``inf`` included), ``%s``
+    for text and the ``1`` / ``0`` of a flag, ``%d`` for an integer."""
+    key = (has_cmd, has_ref, has_att, has_deck)
+    tpl = _TEMPLATES.get(key)
+    if tpl is None:
+        empty = set()
+        if not has_cmd:
+            empty |= set(_CMD_FIELDS) | set(_FLAG_FIELDS[:3])
+        if not (has_cmd and has_ref):
+            empty |= {"ref_h_m", "ref_rate_m_s", "ref_accel_m_s2"}
+        if not has_att:
+            empty |= {"roll_deg", "pitch_deg", "yaw_deg"}
+        if not has_deck:
+            empty |= {"pad_x_m", "pad_y_m", "pad_z_m", "pad_vz_m_s"}
+        cells = ["" if f in empty else "%s" if f in _TEXT_FIELDS or f in _FLAG_FIELDS else "%d" if f in _INT_FIELDS
+                 else "%.6g" for f in TICK_FIELDS]
+        tpl = _TEMPLATES[key] = ",".join(cells) + "\n"
+    return tpl
+
+
+def tick_line(link: CompanionLink, t: float, pos: PositionSample, cmd: Command | None, valid: bool,
+              latency_us: float, phase: str, attempt: int, idle: bool, ref: Reference | None,
+              yaw_hold: float | None) -> str:
+    """The tick's line of ``ticks.csv``: the values in :data:`companion.logs.TICK_FIELDS` order
+    through one ``%`` template (:func:`_template`); the text :meth:`TickRecorder.format_row` makes
+    of :func:`tick_row` (the reference; tests/companion/test_tick_line.py holds the two equal),
+    without the dictionary and a call per cell."""
+    p, v = pos.pos_ned_m, pos.vel_ned_m_s
+    x, y, z = p.tolist() if type(p) is np.ndarray else (float(p[0]), float(p[1]), float(p[2]))
+    vals: list[Any] = [float(t), int(pos.time_boot_ms), phase, int(attempt), -float(z)]
+    has_ref = ref is not None
+    if cmd is not None:
+        q = cmd.q_ned_to_frd
+        rates = cmd.body_rates_frd_rad_s
+        vals.append(float(cmd.deck_m))
+        if ref is not None:
+            vals += (float(ref.height_m), float(ref.height_rate_m_s), float(ref.height_accel_m_s2))
+        vals += (float(cmd.e1_m), float(cmd.e2_m_s), float(cmd.v_nominal), float(cmd.v_noise), float(cmd.u_m_s2),
+                 float(cmd.thrust_n), float(cmd.thrust), float(q[0]), float(q[1]), float(q[2]), float(q[3]),
+                 math.degrees(float(cmd.roll_sp_rad)), math.degrees(float(cmd.pitch_sp_rad)),
+                 math.degrees(yaw_hold or 0.0), float(rates[0]), float(rates[1]), float(rates[2]))
+    att = link.attitude
+    if att is not None:
+        r, pch, yw = frames.euler_from_quat(att.q_ned_to_frd)
+        vals += (math.degrees(r), math.degrees(pch), math.degrees(yw))
+    vals += (float(x), float(y), float(z), float(v[0]), float(v[1]), float(v[2]))
+    deck = link.deck
+    if deck is not None:
+        dp = deck.pos_ned_m
+        vals += (float(dp[0]), float(dp[1]), float(dp[2]), float(deck.vel_ned_m_s[2]))
+    if cmd is not None:
+        lat, wind = cmd.lateral_error_ned_m, cmd.wind_estimate_ned_m_s2
+        vals += (float(lat[0]), float(lat[1]), float(wind[0]), float(wind[1]),
+                 # an idle (touchdown) tick's law output is not flown: no saturation to report
+                 "1" if bool(cmd.tilt_limited) and not idle else "0",
+                 "1" if bool(cmd.thrust_saturated) and not idle else "0",
+                 "1" if bool(cmd.thrust_clipped) and not idle else "0")
+    vals += ("1" if valid else "0", float(link.deck_age_s()), float(latency_us))
+    return _template(cmd is not None, has_ref, att is not None, deck is not None) % tuple(vals)
+
+
+def tick_row(link: CompanionLink, t: float, pos: PositionSample, cmd: Command | None, valid: bool,
+             latency_us: float, phase: str, attempt: int, idle: bool, ref: Reference | None,
+             yaw_hold: float | None) -> dict[str, Any]:
+    """The tick's row of ``ticks.csv`` by column name (the reference of :func:`tick_line`)."""
     row: dict[str, Any] = {"t_s": t, "time_boot_ms": pos.time_boot_ms, "phase": phase,
                            "attempt": attempt, "valid": valid, "latency_us": latency_us,
                            "deck_age_s": link.deck_age_s(),
@@ -89,7 +172,7 @@ def record_tick(logs: RunLogs | None, link: CompanionLink, t: float, pos: Positi
                    tilt_limited=bool(cmd.tilt_limited) and not idle,
                    thrust_saturated=bool(cmd.thrust_saturated) and not idle,
                    thrust_clipped=bool(cmd.thrust_clipped) and not idle, **ref_values)
-    logs.ticks.write(row)
+    return row
 
 
 def touchdown_record(t: float, pos: PositionSample, deck: DeckSample | None, cmd: Command, live: bool,

@@ -59,6 +59,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -68,6 +69,10 @@ from companion import ellipsoid
 from companion.constants import GRAVITY_M_S2
 from companion.gainfile import GainSet
 from companion.params import VehicleParams
+
+if TYPE_CHECKING:
+    from companion.estimator_loop import WorstCase
+    from companion.profile import LandingProfile
 
 Array = NDArray[np.float64]
 
@@ -369,4 +374,67 @@ def check_gain_limits(gains: GainSet, vehicle: VehicleParams, control_rate_hz: f
         if not accept_outside_limits:
             raise GainFileError(why)
         logging.getLogger(__name__).warning("flying a gain file outside the limits: %s", why)
+    return gains
+
+
+# -- the certificate of what is flown: the loop with the relative-state estimator inside ----------
+
+def estimator_loop_worst_case(gains: GainSet, profile: LandingProfile) -> WorstCase | None:
+    """None when the profile flies the raw data (``relative_estimator`` off: the file's own
+    certificate is of that loop); else the exact worst case of the flown loop (plant, integrator,
+    the profile's estimator, the file's gain; :mod:`companion.estimator_loop`) driven by the file's
+    bounded inputs (``Delta_1``, ``Delta_2``, ``E``), against the file's ``P_noise`` on ``e``."""
+    from companion.control.estimator import EstimatorParams
+    from companion.estimator_loop import closed_loop, worst_case
+
+    if getattr(profile, "relative_estimator", False) is not True:
+        return None
+    loop = closed_loop(gains.k, gains.k_integral, (gains.delta_ship_m_s2, gains.delta_wind_m_s2,
+                                                   float(gains.noise_bound[0]), float(gains.noise_bound[1])),
+                       profile.control_period_s, EstimatorParams.from_profile(profile))
+    return worst_case(loop, gains.p_noise)
+
+
+def estimator_loop_refusal(gains: GainSet, profile: LandingProfile) -> str | None:
+    """None when the flown loop's worst case stays in the file's certified ``P_noise`` (or the
+    estimator is off) and, for a file whose control bound counts the noise the estimator leaves
+    (schema 2.1, ``command_noise_bound``), the profile's estimator leaves at most that; else one
+    line naming the numbers (the loader's refusal)."""
+    e_c = gains.command_noise_bound
+    if e_c is not None:
+        on = getattr(profile, "relative_estimator", False) is True
+        if not on:
+            return (f"{gains.path.name}: its control bound counts the noise the relative estimator leaves "
+                    f"(E_c = {[round(float(v), 4) for v in e_c]}), but the profile flies the raw data "
+                    f"(relative_estimator off; expected on; {OVERRIDE_OPTION} flies it anyway)")
+        from companion.control.estimator import EstimatorParams
+        from companion.estimator_loop import filtered_noise_3sigma
+
+        need = filtered_noise_3sigma(EstimatorParams.from_profile(profile), profile.control_period_s,
+                                     np.asarray(gains.noise_bound, dtype=float) / 3.0)
+        if np.any(need > np.asarray(e_c) * (1.0 + 1e-6)):
+            return (f"{gains.path.name}: its control bound counts E_c = {[round(float(v), 4) for v in e_c]} of noise, "
+                    f"but the profile's estimator (estimator_deck {[float(v) for v in profile.estimator_deck]}) leaves "
+                    f"{[round(float(v), 4) for v in need]} (expected at most E_c; {OVERRIDE_OPTION} flies it anyway)")
+    wc = estimator_loop_worst_case(gains, profile)
+    if wc is None or wc.ratio <= 1.0:
+        return None
+    deck = [float(v) for v in profile.estimator_deck]
+    return (f"{gains.path.name}: with the relative estimator (estimator_deck {deck}) the worst-case heave error "
+            f"reaches V = {wc.v_max:.3f} of its P_noise, outside the certified ellipsoid (expected <= 1; "
+            f"docs/control.md section 7 lists certified deck filters; {OVERRIDE_OPTION} flies it anyway)")
+
+
+def check_estimator_loop(gains: GainSet, profile: LandingProfile, *, accept_outside_limits: bool = False) -> GainSet:
+    """:func:`estimator_loop_refusal` as :func:`check_gain_limits` does it: a
+    :class:`companion.errors.GainFileError` unless ``accept_outside_limits`` (then a warning)."""
+    import logging
+
+    from companion.errors import GainFileError
+
+    why = estimator_loop_refusal(gains, profile)
+    if why is not None:
+        if not accept_outside_limits:
+            raise GainFileError(why)
+        logging.getLogger(__name__).warning("flying a gain file outside its certificate: %s", why)
     return gains

@@ -93,6 +93,10 @@ class GainSet:
     """Schema 2: the control rate the design was made for (Hz)."""
     command_delay_s: float | None = None
     """Schema 2: the command delay the design was made for (s)."""
+    command_noise_bound: Array | None = None
+    """Schema 2.1: the noise ``E_c`` (m, m/s) the control bound counts, the 3-sigma the relative
+    estimator leaves (None: the certificates' ``noise_bound``); such a file flies only with an
+    estimator that leaves at most that (``companion.gain_fit.estimator_loop_refusal``)."""
     p_augmented: Mapping[str, Array] | None = None
     """Schema 2: the 3x3 shape matrices ``nominal``, ``noise``, ``noise_tight`` of the augmented
     state ``(e_1, e_2, z - z*)``; ``p_nominal`` ... are then their (e_1, e_2) projections."""
@@ -362,9 +366,19 @@ def _load_integral(rd: _Reader, data: Mapping[str, Any], design: Mapping[str, An
     rate = dnum("control_rate_hz", gt=0.0, unit="Hz")
     delay = dnum("command_delay_s", ge=0.0, unit="s")
     e = mt["noise_bound"]
-    u_noise = float(math.hypot(k3[0] * e[0], k3[1] * e[1]))
+    # schema 2.1: the control bound may count the noise the relative estimator leaves (E_c <= E),
+    # valid only with that estimator on (companion.gain_fit.estimator_loop_refusal checks the profile)
+    e_cmd: Array | None = None
+    if "command_noise_bound" in design:
+        e_cmd = rd.vector(design["command_noise_bound"], "design.command_noise_bound", 2, ge=0.0, unit="m, m/s")
+        if np.any(e_cmd > e * (1.0 + 1e-12)):
+            raise rd.fail(f"key design.command_noise_bound: {e_cmd.tolist()} exceeds design.noise_bound "
+                          f"{e.tolist()} (expected E_c <= E)")
+    e_c = e if e_cmd is None else e_cmd
+    u_noise = float(math.hypot(k3[0] * e_c[0], k3[1] * e_c[1]))
     if u_fb + lim + u_noise > mt["u_max"] * (1.0 + 1e-9):
-        raise rd.fail(f"keys design.u_feedback_m_s2 + integral_limit_m_s2 + |K E| = {u_fb:.4g} + {lim:.4g} + "
+        which = "E" if e_cmd is None else "E_c"
+        raise rd.fail(f"keys design.u_feedback_m_s2 + integral_limit_m_s2 + |K {which}| = {u_fb:.4g} + {lim:.4g} + "
                       f"{u_noise:.4g} m/s^2 exceed design.u_max_m_s2 = {mt['u_max']:.4g} m/s^2")
     mats = {name: rd.matrix(rd.get(data, name), name, 3) for name in ("P_nominal", "P_noise", "P_noise_tight")}
     for name, pm in mats.items():
@@ -398,7 +412,7 @@ def _load_integral(rd: _Reader, data: Mapping[str, Any], design: Mapping[str, An
         sea_state=mt["sea"], wind_kt=mt["wind_kt"], objective=mt["objective"], control_bound=mt["control_bound"],
         schema=mt["schema"], provenance=types.MappingProxyType(dict(prov)), path=rd.path.resolve(),
         sha256=mt["digest"], k_integral=float(k3_val), integral_limit_m_s2=lim, u_feedback_m_s2=u_fb,
-        control_rate_hz=rate, command_delay_s=delay,
+        control_rate_hz=rate, command_delay_s=delay, command_noise_bound=None if e_cmd is None else _ro(e_cmd),
         p_augmented=types.MappingProxyType({"nominal": _ro(mats["P_nominal"]), "noise": _ro(mats["P_noise"]),
                                             "noise_tight": _ro(mats["P_noise_tight"])}),
     )

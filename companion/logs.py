@@ -168,14 +168,26 @@ class TickRecorder:
         self._last_flush = self.clock()
         return self
 
+    def format_row(self, row: Mapping[str, Any]) -> str:
+        """A row as the file's line: the cells in :attr:`fields` order (missing ones empty),
+        floats with 6 significant digits (``nan``, ``inf``), booleans ``1`` / ``0``."""
+        get = row.get
+        # _fmt inlined for the common cells (python floats, text): a call per cell was most of it
+        return ",".join([
+            (("nan" if v != v else format(v, ".6g")) if (t := type(v)) is float else v if t is str else _fmt(v))
+            for v in [get(k, "") for k in self.fields]]) + "\n"
+
     def write(self, row: Mapping[str, Any]) -> None:
         if self._f is None:
             return
-        get = row.get
-        # _fmt inlined for the common cells (python floats, text): a call per cell was most of it
-        self._pending.append(",".join([
-            (("nan" if v != v else format(v, ".6g")) if (t := type(v)) is float else v if t is str else _fmt(v))
-            for v in [get(k, "") for k in self.fields]]) + "\n")
+        self.write_line(self.format_row(row))
+
+    def write_line(self, line: str) -> None:
+        """A row already formatted as :meth:`format_row` formats it (the daemon's tick,
+        :func:`companion.daemon_record.tick_line`), newline included."""
+        if self._f is None:
+            return
+        self._pending.append(line)
         self.rows += 1
         now = self.clock()
         if now - self._last_flush >= self.flush_period_s:

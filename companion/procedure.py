@@ -8,15 +8,14 @@ between the controller (:class:`companion.control.law.LandingController`) and th
 * the deck the controller flies on (:meth:`measurement`): the live deck in CLIMB, TRACK, DESCEND,
   TOUCHDOWN and WAVE_OFF while its data are fresh, else the frozen mean pad (low-passed deck height,
   :meth:`update_deck_mean`: ``d <- d + (d_s - d) min(1, dt / tau)``);
-* the reference per phase (:meth:`reference`): CLIMB / WAVE_OFF the smooth climb from the
-  entry height and rate above the deck to the hover (safe) height over ``climb_duration_s`` (a
-  wave-off climbs above the live deck while its data are fresh, so that a vehicle that followed a
-  falling deck climbs away from it when it comes back up; above the frozen mean deck only when
-  they are stale); TRACK, DESCEND,
-  TOUCHDOWN the sigmoid descent of eq. 33 (H0, Hf, t0 = the track duration, dt) followed by the
-  final sink; HOLD the safe height; before the companion flies (and in the terminal phases) the
-  height and place held at STREAM; the lateral transfer (a quintic from the entry offset to the
-  pad) on top; the yaw held;
+* the reference per phase (:meth:`reference`): CLIMB / WAVE_OFF the smooth climb from the entry height
+  and rate above the deck to the hover (safe) height over ``climb_duration_s`` (a wave-off climbs above
+  the live deck while its data are fresh, so that a vehicle that followed a falling deck climbs away
+  from it when it comes back up; above the frozen mean deck only when they are stale); TRACK, DESCEND,
+  TOUCHDOWN the sigmoid descent of eq. 33 (H0, Hf, t0 = the track duration, dt) followed by the final
+  sink; HOLD the safe height; before the companion flies (and in the terminal phases) the height and
+  place held at STREAM; the lateral transfer (a quintic from the entry offset to the pad, or the
+  approach from the stern sector, :mod:`companion.approach`) on top; the yaw held;
 * the timers the state machine reads (:meth:`accumulate`, :meth:`update_invalid`,
   :meth:`inputs`): invalid-input time, the contact observer (low-passed height above the pad
   inside the touchdown zone and the pad's push, ``h_ddot - (T c / m - g)``), the time outside
@@ -36,11 +35,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from companion import frames
+from companion.approach import ShipSide
 from companion.constants import GRAVITY_M_S2
 from companion.control import reference as refs
 from companion.control import touchdown as tdr
 from companion.control.law import Command, Measurement, Reference
-from companion.deck_source_heading import align_heading
 from companion.procedure_math import (
     _CLIMBING,
     _CODE,
@@ -58,15 +57,11 @@ from companion.procedure_math import (
 )
 from companion.statemachine import Phase
 
-_ALIGNING = _mask(Phase.CLIMB, Phase.TRACK)
-"""Phases in which the held heading turns toward the ship's (profile align_heading_rate_deg_s)."""
-
 if TYPE_CHECKING:
     from companion.control._num import Array
 
     def _f64(x: Any, /) -> Array:
-        """``np.float64``: a numpy scalar stands for the 0-d array of an unbatched Reference
-        (see :func:`companion.control._num.arr`)."""
+        """``np.float64``: a numpy scalar for an unbatched Reference's 0-d array (:func:`companion.control._num.arr`)."""
         ...
 else:
     _f64 = np.float64
@@ -88,7 +83,7 @@ class LandingProcedure:
         self.pad_xy = np.full((b, 2), np.nan)
         self.hold_pos = np.full((b, 3), np.nan)
         self.yaw_hold = np.full(b, np.nan)
-        self._align_t: float | None = None  # the heading turned toward the ship's (deck_source_heading)
+        self.ship = ShipSide.make(profile, b)  # issue 13: heading to the ship's, the approach, the accel lead (approach.py)
         self.climb = np.full((b, 5), np.nan)  # t0, T, H0, rate0, H1
         self.climb_done = np.zeros(b, dtype=bool)
         self.transfer_t0 = np.full(b, np.nan)
@@ -183,9 +178,8 @@ class LandingProcedure:
         Shapes follow ``meas`` (B = 1 with unbatched arrays gives scalars; that case, the
         daemon's, goes through :meth:`_reference_one` in plain floats, this array code being the
         reference)."""
-        if meas.pad_q_ned_to_frd is not None and self.p.align_heading_rate_deg_s > 0.0:  # issue 13
-            self.yaw_hold, self._align_t = align_heading(self.yaw_hold, _ALIGNING[self.codes], meas.pad_q_ned_to_frd,
-                                                         t, self._align_t, self.p.align_heading_rate_deg_s)
+        if self.ship is not None:  # issue 13: the held heading turned to the ship's; the ship's heading tracked
+            self.ship.observe(self, t, meas)
         if self.b == 1 and self.single_path and np.ndim(meas.pos_ned_m) == 1:
             return self._reference_one(t, meas)
         p = self.p
@@ -211,6 +205,8 @@ class LandingProcedure:
             off = np.where(has_tr[:, None], o, 0.0)
             off_v = np.where(has_tr[:, None], ov, 0.0)
             off_a = np.where(has_tr[:, None], oa, 0.0)
+        if self.ship is not None:  # the approach from the stern sector (its path for the transfer's), the pad's accel led
+            off, off_v, off_a = self.ship.offsets(t, has_tr, off, off_v, off_a)
         h = np.full(b, float(p.safe_height_m))
         hr = np.zeros(b)
         ha = np.zeros(b)
@@ -264,6 +260,8 @@ class LandingProcedure:
             o0n, o0e = self.transfer_off0[0].tolist()
             o_n, ov_n, oa_n = _quintic_one(tt, tr_dur, o0n, 0.0, 0.0, 0.0)
             o_e, ov_e, oa_e = _quintic_one(tt, tr_dur, o0e, 0.0, 0.0, 0.0)
+        if self.ship is not None:  # the approach from the stern sector, the pad's acceleration led (as in reference())
+            o_n, o_e, ov_n, ov_e, oa_n, oa_e = self.ship.offsets_one(t, (o_n, o_e, ov_n, ov_e, oa_n, oa_e), tr_t0, c)
         h, hr, ha = float(p.safe_height_m), 0.0, 0.0
         if track:
             h, hr, ha = _descent_one(self._landing_descent(), t - float(self.track_t0[0]))
@@ -301,7 +299,7 @@ class LandingProcedure:
         ``x <- x + k (x_new - x)``, k = min(1, dt / tau). B = 1: :meth:`_accumulate_one`, floats."""
         hi = getattr(getattr(self.law, "state", None), "heave_integral_m_s2", 0.0)  # law: enter()'s
         if self.td is not None:  # the touchdown rule: wait in the hold, commit
-            self.td.step(t, dt, self.codes == _DESCEND, t - self.track_t0, self._descent, cmd.e1_m, cmd.e2_m_s)
+            self.td.step(t, dt, self.codes == _DESCEND, t - self.track_t0, self._descent, cmd.e1_m, cmd.e2_m_s, self._push_f)
         if self.b == 1 and self.single_path:
             self._accumulate_one(t, dt, meas, cmd, live, float(np.ravel(hi)[0]))
             return
@@ -437,6 +435,8 @@ class LandingProcedure:
             self.track_t0[i] = np.nan
             self.climb[i] = np.nan
             self.transfer_t0[i] = np.nan
+        if self.ship is not None:  # the approach from the stern sector: planned at CLIMB, ended by a wave-off, link loss
+            self.ship.enter(self, i, phase, t, meas, bool(deck_ok))
 
     def _landing_descent(self) -> refs.LandingDescent:
         """The descent reference of every member (eq. 33 with t0 = its tracking time, then the

@@ -122,6 +122,14 @@ class LandingProfile:
         doc="deck filter: the pad height and rate sigmas (E / 3) and the intensity of the heave's jerk")
     estimator_reset_m: float = param("m", default=0.5, gt=0.0, doc="a pad height this far from the deck filter's prediction restarts it (the frozen / live pad switch)")
 
+    # --- the pad sensor (companion/pad_sensor.py, companion/control/estimator.py PadBias, docs/control.md "The pad sensor") ---
+    pad_sensor: bool = param("-", default=False, doc="fuse a downward camera's LANDING_TARGET (companion --pad-sensor URL) into the relative state: the autopilot's own position error removed (needs relative_estimator; false: the paper's)")
+    pad_sensor_noise: tuple[float, float, float] = param("rad, m, -", default=(0.002, 0.005, 0.005), ge=0.0, length=3, doc="the camera's noise: sigma of each angle, and of the range a + b * distance")
+    pad_sensor_extra_sigma_m: tuple[float, float] = param("m", default=(0.02, 0.05), ge=0.0, length=2, doc="horizontal and vertical sigma of the rest of the fix's pseudo-measurement (the filtered position, the deck data)")
+    pad_sensor_bias_psd_m2_s: tuple[float, float] = param("m^2/s", default=(8.3e-3, 3.4e-3), gt=0.0, length=2, doc="intensity of the autopilot's position error as a random walk, horizontal and vertical (2 sigma^2 / tau of its EKF's wander)")
+    pad_sensor_gate_sigma: float = param("-", default=5.0, gt=0.0, doc="a fix whose innovation exceeds this many sigmas on an axis is refused (counted)")
+    pad_sensor_max_age_s: float = param("s", default=0.5, gt=0.0, le=5.0, doc="a fix captured longer ago than this (telemetry clock) is refused as stale")
+
     # --- the touchdown moment (companion/control/touchdown.py, predictor.py, docs/control.md; sink: the paper's eq. 33 + steady sink) ---
     touchdown_rule: str = param("-", default="sink", choices=("sink", "predicted"), doc="sink: eq. 33 then the steady sink at final_sink_rate_m_s; predicted: hold at the top of the contact zone and commit a slow sink when the predicted closing speed at contact is smallest")
     touchdown_sink_rate_m_s: float = param("m/s", default=0.03, gt=0.0, doc="predicted: the sink rate after the commit")
@@ -131,6 +139,7 @@ class LandingProfile:
     touchdown_max_closing_m_s: float = param("m/s", default=0.12, gt=0.0, doc="predicted: at the end of the wait, the largest predicted closing speed still committed")
     touchdown_press_after_s: float = param("s", default=1.0, ge=0.0, doc="predicted: this long after the predicted contact the sink speeds up to final_sink_rate_m_s (the pad holds the vehicle; the contact detector's push builds)")
     touchdown_press_margin_m: float = param("m", default=0.02, ge=0.0, doc="predicted: the sink speeds up as soon as the estimated height above the deck is within this of pad_above_deck_m + the gear's height")
+    touchdown_touch_force_m_s2: float = param("m/s^2", default=0.0, ge=0.0, doc="predicted: the sink also speeds up as soon as the contact detector's low-passed push reaches this (the pad touched; 0: off)")
     touchdown_contact_spread_s: float = param("s", default=0.0, ge=0.0, doc="predicted: the closing speed of a commit is the worst over the contact time +- this (a quiescent deck wins over a lucky instant)")
     deck_predictor: tuple[float, float, float] = param("s, -, s", default=(0.2, 8.0, 40.0), gt=0.0, length=3, doc="deck heave predictor: sample (bin) time, autoregression order, history kept")
 
@@ -142,6 +151,11 @@ class LandingProfile:
     deck_limit_window_s: float = param("s", default=10.0, gt=0.0, le=60.0, doc="deck limits: the roll and pitch compared are the largest over this window (the deck's motion, not one instant)")
     align_heading_rate_deg_s: float = param("deg/s", default=0.0, ge=0.0, le=90.0, doc="before the descent (CLIMB, TRACK) the held heading turns toward the ship's (the deck's yaw) at most this fast, and stays from the descent on (0: the heading held at the start, the paper's)")
     home_on_pad_period_s: float = param("s", default=0.0, ge=0.0, doc="PX4: move the autopilot's home onto the pad (MAV_CMD_DO_SET_HOME) this often while the companion flies, so its own Return goes to the ship (0: never)")
+    pad_accel_lead_s: float = param("s", default=0.0, ge=0.0, le=1.0, doc="the pad's horizontal acceleration fed forward in the lateral law (ODOMETRY's estimate, odometry_accel_filter_s, or the beacon's FOLLOW_TARGET) is led by this times its rate of change, to make up for the lag from the feed-forward to the vehicle's acceleration (the estimate's low-pass, the autopilot's attitude loop); 0: none, the paper's (companion/approach.py, docs/control.md)")
+    approach_distance_m: float = param("m", default=0.0, ge=0.0, le=500.0, doc="the approach from the stern sector (companion/approach.py): on the first attempt the vehicle first keeps station at this horizontal distance from the pad, moving with the ship, then closes in over the pad (0: no approach, the plain lateral transfer, the paper's)")
+    approach_bearing_deg: float = param("deg", default=0.0, ge=-90.0, le=90.0, doc="the approach point's direction seen from the pad, from dead astern (0), positive to starboard (90: the starboard beam)")
+    approach_speed_m_s: float = param("m/s", default=0.0, ge=0.0, doc="mean speed of each approach leg relative to the deck (0: lateral_transfer_speed_m_s)")
+    approach_hold_s: float = param("s", default=3.0, ge=0.0, doc="station-keeping at the approach point (longer if the heading needs longer to turn to the ship's at align_heading_rate_deg_s)")
 
     def validate(self) -> str | None:
         if self.final_height_m >= self.hover_height_m:
@@ -151,9 +165,18 @@ class LandingProfile:
             return (f"key touchdown_height_m: expected pad_above_deck_m + touchdown_height_m above "
                     f"final_height_m = {self.final_height_m:g} (m) so that the descent reaches contact, "
                     f"got {self.touchdown_height_m!r}")
+        if self.pad_sensor and not self.relative_estimator:
+            return "key pad_sensor: expected relative_estimator: true (the pad sensor is fused by the relative-state estimator)"
         if self.vehicle_system_id == self.ship_system_id:
             return (f"key ship_system_id: expected a system id other than vehicle_system_id = "
                     f"{self.vehicle_system_id}, got {self.ship_system_id!r}")
+        if self.approach_distance_m > 0.0 and self.align_heading_rate_deg_s <= 0.0:
+            return (f"key align_heading_rate_deg_s: expected a rate above 0 (deg/s) with approach_distance_m = "
+                    f"{self.approach_distance_m:g} (the heading turns to the ship's during the approach), "
+                    f"got {self.align_heading_rate_deg_s!r}")
+        if self.approach_distance_m > 0.0 and self.approach_speed_m_s <= 0.0 and self.lateral_transfer_speed_m_s <= 0.0:
+            return ("key approach_speed_m_s: expected a speed above 0 (m/s) with approach_distance_m > 0 and "
+                    f"lateral_transfer_speed_m_s = 0, got {self.approach_speed_m_s!r}")
         return None
 
     # Derived values -----------------------------------------------------------------------

@@ -25,6 +25,14 @@ eq. 12 with a third state and the same bounded disturbances. The design is the p
    command the measurement noise drives through ``K_12`` (its bound ``E``) come out of the
    same thrust margin ``u_max``. ``u_fb`` is found by bisection (``K`` depends on it).
 
+Two options for a loop that flies on the relative-state estimator (``relative_estimator``,
+issue 14; docs/control.md section 9): ``command_noise_bound`` ``E_c`` counts the noise the gain
+amplifies as it reaches the gain, the 3-sigma of what the estimator's filter leaves (the paper's
+``E`` is the 3-sigma of the raw data's white noise, ``E_c`` the same rule after the filter); the
+error certificates keep the raw ``E``, and the loop with the filter inside is checked against them
+by its exact worst case (:mod:`companion.estimator_loop`). ``rate_weight`` ``w`` weights the rate in
+the objective, ``P[:2, :2] <= t diag(1, 1 / w^2)`` (the touchdown impulse is the rate's).
+
 Measurement noise enters the feedback and the integrator (``N``,
 :func:`companion.ellipsoid.augmented_noise_input_matrix`); the noise-expanded ellipsoids are the
 exact Lyapunov solutions for the fixed ``K`` (as :mod:`gains.noise`), the tight one minimised over
@@ -141,7 +149,8 @@ def discrete_spectral_radius(k: ArrayLike, control_rate_hz: float, delay_ticks: 
 class IntegralDesign:
     """The augmented SDP (module notes), built once with cvxpy parameters (DPP)."""
 
-    def __init__(self, solver: str = DEFAULT_SOLVER, fallback: str | None = FALLBACK_SOLVER):
+    def __init__(self, solver: str = DEFAULT_SOLVER, fallback: str | None = FALLBACK_SOLVER, rate_weight: float = 1.0):
+        self.rate_weight = _finite_positive("rate_weight", rate_weight, "")
         self.solver = solver.upper()
         self.fallback = fallback.upper() if fallback else None
         if self.solver not in cp.installed_solvers():
@@ -159,7 +168,7 @@ class IntegralDesign:
         cons = [
             ap + ap.T + self._tau_sum * self._p + self._w << 0,
             cp.bmat([[self._p, self._y.T], [self._y, self._u]]) >> 0,
-            self._p[:2, :2] << self._t * np.eye(2),
+            self._p[:2, :2] << self._t * np.diag([1.0, 1.0 / self.rate_weight**2]),
             cp.bmat([[-self._r * self._p, ap], [ap.T, -self._r * self._p]]) << 0,
             self._p >> 0,
         ]
@@ -296,6 +305,9 @@ class IntegralResult:
     control_rate_hz: float
     command_delay_s: float
     discrete_spectral_radius: float
+    command_noise_bound: tuple[float, float] = (math.nan, math.nan)
+    """The noise ``|K_12 E_c|`` was counted with (``E`` unless the design was told otherwise)."""
+    rate_weight: float = 1.0
 
 
 def _alpha_grid(bandwidth: float, count: int = 24) -> Array:
@@ -315,12 +327,19 @@ def design_integral(
     phase_budget_rad: float = DEFAULT_PHASE_BUDGET_RAD,
     alpha: float | None = None,
     design: IntegralDesign | None = None,
+    command_noise_bound: ArrayLike | None = None,
 ) -> IntegralResult:
     """The augmented design (module notes). ``alpha=None``: the ``alpha`` (``tau_2 = tau_3``) of the
-    smallest tight noise-expanded projection over a grid, as the paper's critical alpha."""
+    smallest tight noise-expanded projection over a grid, as the paper's critical alpha.
+    ``command_noise_bound``: the noise the control bound counts in ``|K_12 E_c|_2`` (default: ``E``);
+    with the relative estimator, the 3-sigma of the noise left in its estimates (module notes)."""
     design = design or IntegralDesign()
     ds = ellipsoid.augmented_disturbances(delta_ship_m_s2, delta_wind_m_s2)
-    e = np.asarray(noise_bound, dtype=float).ravel()
+    e_cert = np.asarray(noise_bound, dtype=float).ravel()
+    e = e_cert if command_noise_bound is None else np.asarray(command_noise_bound, dtype=float).ravel()
+    if e.shape != (2,) or not np.all(np.isfinite(e)) or np.any(e < 0.0) or np.any(e > e_cert * (1.0 + 1e-12)):
+        raise DesignInputError(f"command_noise_bound={command_noise_bound!r}: expected two numbers in [0, E] "
+                               f"(E = {e_cert.tolist()})")
     u_max = _finite_positive("u_max_m_s2", u_max_m_s2, "m/s^2")
     lim = integral_limit_for_hover_error(DEFAULT_HOVER_ERROR) if integral_limit_m_s2 is None else float(integral_limit_m_s2)
     if not (math.isfinite(lim) and 0.0 <= lim < u_max):
@@ -366,7 +385,7 @@ def design_integral(
         else:
             u_a, nom = u_ref, nom_opt
         try:
-            tight = tight_noise_ellipsoid(nom.k, ds, e)
+            tight = tight_noise_ellipsoid(nom.k, ds, e_cert)
         except SynthesisError:
             continue
         if tight.t < best_key:
@@ -382,16 +401,17 @@ def design_integral(
         found = largest_u_fb(a)
         if found is not None and found[0] > u_fb:
             u_fb, nom = found
-            tight = tight_noise_ellipsoid(nom.k, ds, e)
+            tight = tight_noise_ellipsoid(nom.k, ds, e_cert)
     assert u_fb + noise_command_m_s2(nom.k_row, e) <= room * (1 + 1e-12)
     k = nom.k_row
     try:
-        noise = noise_ellipsoid(nom.k, ds, e, (a, a, a), alpha=a)
+        noise = noise_ellipsoid(nom.k, ds, e_cert, (a, a, a), alpha=a)
     except SynthesisError:  # the paper's form tau_i = alpha has no ellipsoid here: the tight one
         noise = tight
     return IntegralResult(
         k=np.array(k, dtype=float), alpha=a, nominal=nom, noise=noise, noise_tight=tight, u_fb_m_s2=float(u_fb),
         integral_limit_m_s2=float(lim), bandwidth_rad_s=float(r), noise_command_m_s2=noise_command_m_s2(k, e),
+        command_noise_bound=(float(e[0]), float(e[1])), rate_weight=float(design.rate_weight),
         control_rate_hz=float(control_rate_hz), command_delay_s=float(command_delay_s),
         discrete_spectral_radius=discrete_spectral_radius(k, control_rate_hz, 1),
     )

@@ -205,6 +205,9 @@ def write_gain_file(path: str | Path, doc: GainDocument, prov: Mapping[str, Any]
 # -- schema 2: the heave law with integral action (gains/integral.py) --------------------------
 
 SCHEMA_INTEGRAL = "shipdeck-gains/2"
+SCHEMA_INTEGRAL_COMMAND_NOISE = "shipdeck-gains/2.1"
+"""Schema 2 with ``design.command_noise_bound``: the control bound counts the noise the relative
+estimator leaves (docs/gain-file.md); a 2.0 reader re-checks it with the raw ``E`` and refuses."""
 """Schema id of a gain file with integral action: ``K`` stays ``(K_1, K_2)``, ``K_integral`` is
 ``K_3`` and the three ``P`` are 3x3 (the augmented state ``(e_1, e_2, z - z*)``); the loader
 accepts majors 1 and 2 (a major-1 file flies the paper's law)."""
@@ -213,7 +216,8 @@ accepts majors 1 and 2 (a major-1 file flies the paper's law)."""
 def integral_mapping(res: Any, *, delta_ship_m_s2: float, delta_wind_m_s2: float, u_max_m_s2: float,
                      noise_bound: tuple[float, float], mass_kg: float, sea_state: int | None,
                      wind_kt: float | None, phase_budget_rad: float, notes: str,
-                     prov: Mapping[str, Any]) -> dict[str, Any]:
+                     prov: Mapping[str, Any], objective: str = "integral",
+                     command_noise_from: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """The YAML mapping of a schema-2 gain file for a :class:`gains.integral.IntegralResult`
     (every certificate re-checked in numpy first, as the loader will)."""
     k3 = np.asarray(res.k, dtype=float).ravel()
@@ -259,9 +263,19 @@ def integral_mapping(res: Any, *, delta_ship_m_s2: float, delta_wind_m_s2: float
     }
     if notes:
         design["notes"] = notes
+    schema = SCHEMA_INTEGRAL
+    e_c = getattr(res, "command_noise_bound", None)
+    if e_c is not None and all(math.isfinite(v) for v in e_c) and any(
+            abs(float(x) - float(y)) > 0.0 for x, y in zip(e_c, noise_bound, strict=True)):
+        # schema 2.1: the control bound counts the noise the relative estimator leaves (E_c < E)
+        schema = SCHEMA_INTEGRAL_COMMAND_NOISE
+        design["command_noise_bound"] = [float(v) for v in e_c]
+        if command_noise_from:
+            design["command_noise_from"] = dict(command_noise_from)
+    design["objective"] = str(objective)
     eig = np.linalg.eigvals(ellipsoid.closed_loop(k3, a, b))
     return {
-        "schema": SCHEMA_INTEGRAL,
+        "schema": schema,
         "design": design,
         "K": _floats(k3[:2]),
         "K_integral": float(k3[2]),
@@ -290,7 +304,7 @@ _HEADER_INTEGRAL = """\
 
 def write_mapping(path: str | Path, mapping: Mapping[str, Any]) -> Path:
     """Write an already checked mapping (schema 1 or 2) as YAML to ``path``."""
-    header = _HEADER_INTEGRAL if mapping.get("schema") == SCHEMA_INTEGRAL else _HEADER
+    header = _HEADER_INTEGRAL if mapping.get("schema") in (SCHEMA_INTEGRAL, SCHEMA_INTEGRAL_COMMAND_NOISE) else _HEADER
     text = header + yaml.safe_dump(dict(mapping), sort_keys=False, default_flow_style=None, width=100)
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)

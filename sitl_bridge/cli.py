@@ -189,6 +189,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the autopilot's EKF-like estimator error on LOCAL_POSITION_NED and "
                         "ATTITUDE_QUATERNION (sitl_bridge.estimator_error defaults); off: the truth "
                         "plus white noise")
+    w.add_argument("--pad-sensor-url", default=None, metavar="URL",
+                   help="a downward camera seeing the pad's marker sends LANDING_TARGET to the companion on "
+                        "this UDP link, e.g. udpout:127.0.0.1:14590 (sitl_bridge.pad_sensor; default: off)")
     w.add_argument("--deck-noise", type=_pair, default=None, metavar="HEIGHT_M,SPEED_M_S",
                    help="bound E of the deck's height and vertical-speed measurement noise (drawn with "
                         "sigma E/3, clipped at E; sitl_bridge.noise) [the paper's 0.141,0.141]")
@@ -315,6 +318,8 @@ def build(args: argparse.Namespace, links: dict[str, Any] | None = None) -> tupl
     plant = WorldPlant(world, outer_rate_hz=args.outer_rate_hz)
     args.hover_thrust_error_used = hover_thrust_error(args)
     recorder = _make_recorder(args.record, world, scfg, args) if args.record else None
+    from sitl_bridge.pad_sensor import make_tap  # the pad camera (off: the recorder as it is)
+    recorder = make_tap(getattr(args, "pad_sensor_url", None), recorder, world, args.seed, args.sysid)
     if not plan.empty:
         if links is None:
             ap_link = UdpLink(scfg.url, name="autopilot")

@@ -82,6 +82,15 @@ class ContactParams:
     friction_coefficient: float = param("-", default=0.6, ge=0.0, doc="Coulomb friction of the feet")
     friction_slip_speed_m_s: float = param("m/s", default=0.02, ge=0.015,
                                            doc="regularisation speed of the friction law")
+    static_friction_coefficient: float = param("-", default=0.7, ge=0.0,
+                                               doc="stiction limit of the ship's stick-slip friction "
+                                                   "(sitl_bridge.ship_gear; ship presets only)")
+    stick_deflection_m: float = param("m", default=0.003, gt=0.0, lt=0.1,
+                                      doc="tangential gear deflection per m g / 4 of side force (stick-slip)")
+    stick_damping_ratio: float = param("-", default=1.0, gt=0.0, le=3.0,
+                                       doc="of the tangential mode while sticking (stick-slip)")
+    stick_speed_m_s: float = param("m/s", default=0.005, gt=0.0,
+                                   doc="a slipping foot sticks again below this speed (stick-slip)")
     release_gap_m: float = param("m", default=0.002, ge=0.0, doc="gap that ends a contact")
     impact_window_s: float = param("s", default=0.3, gt=0.0, doc="duration of an impact at most")
     strike_speed_m_s: float = param("m/s", default=2.0, gt=0.0,
@@ -119,6 +128,9 @@ class GearContact:
         self.last_max_penetration_m = np.full(b, -np.inf)
         self._build_cm(b)
         self._scalar_forces: ScalarForces | None = None
+        # the ship's stick-slip friction (sitl_bridge.ship_gear.StickSlip) in forces_cm instead of
+        # the regularised law; None (the paper's pad): the regularised law
+        self.stick: Any = None
 
     # ------------------------------------------------------------------ forces
     def forces(self, pos_ned_m: Array, vel_ned_m_s: Array, q_ned_to_frd: Array, omega_frd_rad_s: Array,
@@ -234,6 +246,9 @@ class GearContact:
         mul(n, act, out=n)
         # friction
         f = self._f
+        if self.stick is not None:  # the ship's stick-slip state (sitl_bridge.ship_gear)
+            self.stick.friction_into(n, vf[0], vf[1], act, f[0], f[1])
+            return self._sum_cm(f, n, off, r33, delta, on, force_out, moment_out)
         mul(vf[0], vf[0], out=t4)
         mul(vf[1], vf[1], out=f[2])
         add(t4, f[2], out=t4)
@@ -243,6 +258,13 @@ class GearContact:
         mul(t4, -p.friction_coefficient, out=t4)
         mul(t4, vf[0], out=f[0])
         mul(t4, vf[1], out=f[1])
+        return self._sum_cm(f, n, off, r33, delta, on, force_out, moment_out)
+
+    def _sum_cm(self, f: Array, n: Array, off: Array, r33: Array, delta: Array, on: NDArray[np.bool_],
+                force_out: Array, moment_out: Array) -> tuple[NDArray[np.bool_], Array]:
+        """The end of :meth:`forces_cm`: the feet's forces summed, their moment in body axes."""
+        mul, sub, add = np.multiply, np.subtract, np.add
+        t4, act = self._t4, self._act
         np.negative(n, out=f[2])
         add.reduce(f, axis=1, out=force_out)
         # moment about the centre of mass: off x F (NED), then into FRD: R^T m

@@ -19,10 +19,13 @@ position, velocity, attitude and body rates relative to the pad (``R^T (x - P_pa
 ``R^T (v - V_pad - w x (x - P_pad))``, ``q_pad^-1 (x) q``, ``omega - R_b^T w``), so that each foot's
 penetration is its depth below the tilted pad plane and its sliding speed is relative to the
 deck point under it; the lowest foot touches first. The force comes back to NED as ``R F``; the
-moment is in the vehicle's body axes either way. For one vehicle the world hands the contact
-the pad at each step on Python floats (:func:`pad_contact_rows_one`: the B = 1 reference, what
-the contact reads of :func:`pad_pose`, which the tests hold to it at 1e-12), made only when the
-contact is evaluated (:meth:`ShipContact.set_source`).
+moment is in the vehicle's body axes either way. On a ship the friction is the stick-slip state
+of :mod:`sitl_bridge.ship_gear` (``stick_dt_s``; without it the gear's regularised law). For one
+vehicle the world runs the whole contact as one generated function
+(:func:`sitl_bridge.ship_gear.build_one_contact`, :meth:`ShipContact.set_one`), held to
+:meth:`ShipContact.forces_cm` at 1e-9; :func:`pad_contact_rows_one` stays the float reference of
+the pad's rows (the tests hold :func:`pad_pose` to it at 1e-12), and the pose is made only when
+the contact is evaluated (:meth:`ShipContact.set_source`).
 """
 
 from __future__ import annotations
@@ -34,10 +37,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from companion.frames import quat_conjugate, quat_from_euler, quat_multiply, rotation_frd_to_ned
+from companion.frames import quat_conjugate, quat_from_euler, quat_multiply
 from companion.params import VehicleParams
 from sitl_bridge.gear import ContactParams, GearContact
 from sitl_bridge.ship import ShipTrack
+from sitl_bridge.ship_gear import OneContact, StickSlip
 
 __all__ = ["PadPose", "ShipContact", "pad_contact_rows_one", "pad_pose", "pad_pose_one"]
 
@@ -133,9 +137,18 @@ def pad_pose(track: ShipTrack, t_s: Array, motion: tuple[Array, Array, Array], l
 class ShipContact:
     """The gear's contact with the moving, tilted pad of B ships (module docstring)."""
 
-    def __init__(self, vehicle: VehicleParams, params: ContactParams, batch: int) -> None:
+    def __init__(self, vehicle: VehicleParams, params: ContactParams, batch: int,
+                 stick_dt_s: float | None = None) -> None:
+        # stick_dt_s: the physics step of the stick-slip friction (sitl_bridge.ship_gear), which
+        # then replaces the regularised law (the gear keeps its normal law, without friction)
         self.gear = GearContact(vehicle, params, batch, (0.0, 0.0))
+        self.stick: StickSlip | None = None
+        if stick_dt_s is not None:
+            self.stick = self.gear.stick = StickSlip(vehicle, params, batch, stick_dt_s)
         self.batch = batch
+        self.one_state = [0.0] * 12  # the stick-slip state of one vehicle (ship_gear.OneContact)
+        self._one: tuple[OneContact, float, float, Array, Array] | None = None
+        self._one_rows: tuple[list[list[float]], list[list[float]]] | None = None
         self._pose: PadPose | None = None
         self._xr = np.zeros((17, batch))
         self._fd = np.zeros((3, batch))
@@ -155,6 +168,13 @@ class ShipContact:
         vehicle, its rows on floats (:meth:`forces_scalar`; :func:`pad_contact_rows_one`, the
         B = 1 reference; without ``make_rows`` they come from the pose)."""
         self._pose, self._rows, self._make_pose, self._make_rows = None, None, make_pose, make_rows
+        self._one = self._one_rows = None
+
+    def set_one(self, fn: OneContact, t0_s: float, dt_s: float, val: Array, der: Array) -> None:
+        """For one vehicle with the stick-slip friction: the chunk's motions (values and rates of
+        the 7 channels at steps 0..n - 1, (n, 7)) for :meth:`forces_scalar`, through the generated
+        contact ``fn`` (:func:`sitl_bridge.ship_gear.build_one_contact`)."""
+        self._one, self._one_rows = (fn, t0_s, dt_s, val, der), None
 
     def _pose_now(self) -> PadPose:
         if self._pose is None:
@@ -186,19 +206,40 @@ class ShipContact:
         xr[0:3] = np.einsum("ijb,ib->jb", r, d)
         vv = x[3:6] - pose.vel_ned_m_s[k] - _cross(pose.omega_ned_rad_s[k], d)
         xr[3:6] = np.einsum("ijb,ib->jb", r, vv)
-        qv = x[6:10].T
-        xr[6:10] = quat_multiply(quat_conjugate(pose.q_ned_to_deck[k].T), qv).T
-        rb = rotation_frd_to_ned(qv)  # (B, 3, 3)
-        xr[10:13] = x[10:13] - np.einsum("bji,jb->ib", rb, pose.omega_ned_rad_s[k])
+        xr[6:10] = quat_multiply(quat_conjugate(pose.q_ned_to_deck[k].T), x[6:10].T).T
+        # omega - R_b^T w = omega - R_rel^T w_b, R_rel = R^T R_b the attitude relative to the deck
+        # (from the gear's quadratic-form table) and w_b the deck's body rates
+        g = self.gear
+        xr[6:10].take(g._qq_idx, 0, g._qq2, "clip")
+        np.multiply(g._qq2[:10], g._qq2[10:], out=g._qq)
+        r_rel = (g._cmat @ g._qq).reshape(3, 3, -1)
+        xr[10:13] = x[10:13] - (r_rel * pose.omega_frd_rad_s[k][:, None, :]).sum(axis=0)
         touching, pen = self.gear.forces_cm(xr, self._zero_z, self._zero_v, self._fd, moment_out)
         force_out[:] = np.einsum("ijb,jb->ib", r, self._fd)
         return touching, pen, xr[5].copy()
+
+    def one_source(self) -> tuple[OneContact, float, float, list[list[float]], list[list[float]], list[float]] | None:
+        """(function, t0, dt, values, rates, state) of :meth:`set_one` for the world's hot loop
+        (what :meth:`forces_scalar` calls at step k: ``fn(xs, t0 + dt k, val[k], der[k], state)``),
+        or None without it."""
+        if self._one is None:
+            return None
+        fn, t0, dt, val, der = self._one
+        if self._one_rows is None:
+            self._one_rows = (val.tolist(), der.tolist())
+        return fn, t0, dt, self._one_rows[0], self._one_rows[1], self.one_state
 
     def forces_scalar(self, xs: list[float], k: int
                       ) -> tuple[float, float, float, float, float, float, bool, float, float]:
         """:meth:`forces_cm` for one vehicle on Python floats (the same transform, then the gear's
         generated one-vehicle law): (force NED x3, moment FRD x3, touching, deepest penetration,
         closing speed)."""
+        if self._one is not None:  # the generated one-vehicle contact with the stick-slip friction
+            fn, t0, dt, val, der = self._one
+            if self._one_rows is None:
+                self._one_rows = (val.tolist(), der.tolist())
+            vl, dl = self._one_rows
+            return fn(xs, t0 + dt * k, vl[k], dl[k], self.one_state)
         rows = self._rows if self._rows is not None else self._rows_now()
         (p0, p1, p2, u0, u1, u2, r00, r01, r02, r10, r11, r12, r20, r21, r22, a0, a1, a2, a3,
          w0, w1, w2) = rows[k]

@@ -39,6 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from companion.constants import GRAVITY_M_S2
 from companion.errors import ConfigError
+from companion.frames import quat_from_euler, quat_multiply, rotation_frd_to_ned
 from sitl_bridge.contact import ContactEvent, PadContact
 from sitl_bridge.deck import DeckHeave, StochasticDeck
 from sitl_bridge.estimator_error import EstimatorError, EstimatorErrorState, apply_attitude_error
@@ -178,10 +179,30 @@ class World(StepKernels):
             st[:, 2] = rest_z
             st[:, 3:6] = self._deck_now[1]
             st[:, 13:17] = 0.0
+            if self.ship is not None:
+                self._rest_on_ship_pad(st, rest_z - pad_z)
             x[:] = st.T
             self._armed[:] = False
             self.contact.start_landed(np.ones(b, dtype=bool), 0.0)
         self._setpoint_thrust_hover = v.weight_n
+
+    def _rest_on_ship_pad(self, st: Array, height_m: Array) -> None:
+        """A start at rest on a ship's tilted pad: the vehicle's attitude is the deck's (with its
+        own heading relative to the deck's: ``initial_yaw_rad`` minus the ship's heading), its
+        centre of mass ``-height_m`` along the pad's normal above the pad's centre, moving with
+        the deck point there; its body rates are the deck's."""
+        assert self._ship_now is not None
+        pose = self._ship_now.pose
+        q_deck = pose.q_ned_to_deck[0].T  # (B, 4)
+        rel_yaw = self.config.initial_yaw_rad - pose.euler_rad[0, 2]  # (B,)
+        q_rel = quat_from_euler(np.zeros_like(rel_yaw), np.zeros_like(rel_yaw), rel_yaw)
+        st[:, 6:10] = quat_multiply(q_deck, q_rel)
+        rot = pose.rot_deck_to_ned[0]  # (3, 3, B)
+        off = rot[:, 2, :].T * height_m[:, None]  # (B, 3): the pad normal (deck z) times the height
+        st[:, 0:3] = pose.pos_ned_m[0].T + off
+        st[:, 3:6] = pose.vel_ned_m_s[0].T + np.cross(pose.omega_ned_rad_s[0].T, off)
+        # the deck's rates in the vehicle's body axes (rotated by the relative heading)
+        st[:, 10:13] = np.einsum("bji,bj->bi", rotation_frd_to_ned(q_rel), pose.omega_frd_rad_s[0].T)
 
     # ------------------------------------------------------------------ deck helpers
     def _pad_from_heave(self, h: Array, r: Array) -> tuple[Array, Array]:
@@ -314,7 +335,8 @@ class World(StepKernels):
         check's surface, and its pad centre when a member is below the surface."""
         self._ship_now = ch
         self._sea_z_now = ch.sea_z
-        if np.any(self._stepper.x[2] > ch.sea_z):
+        x = self._stepper.x
+        if (float(x[2, 0]) > float(ch.sea_z[0])) if self.batch == 1 else np.any(x[2] > ch.sea_z):
             self.contact.pad_center_ne_m[:] = ch.pose.pos_ned_m[0, 0:2].T
 
     def _after_step(self) -> None:

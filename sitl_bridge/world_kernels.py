@@ -169,10 +169,13 @@ class StepKernels:
             ijt = self._inv_j_t = (ij, float(ij[0]), float(ij[1]), float(ij[2]))
         _, ij0, ij1, ij2 = ijt
         ship = self._ship_contact
+        one = None
         if active and ship is None:
             assert pad_z is not None and pad_v is not None
             pz_l = pad_z[:, 0].tolist()
             pv_l = [tuple(r) for r in pad_v[:, 0, :].tolist()]
+        elif active and ship is not None:
+            one = ship.one_source()  # the generated one-vehicle contact and the chunk's motions
         for k in range(n):
             freeze = False
             ang = zero3
@@ -182,7 +185,12 @@ class StepKernels:
                     pzk, pvk = pz_l[k], pv_l[k]
                     fx, fy, fz, bx, by, bz, touching, pen = forces(xs, pzk, pvk)
                     events(t0 + k * dt, xs[5] - pvk[2], touching, pen)
+                elif one is not None:  # the ship's pad, one generated function (ship_gear)
+                    fn, t0s, dts, vl, dl, sst = one
+                    fx, fy, fz, bx, by, bz, touching, pen, vrel = fn(xs, t0s + dts * k, vl[k], dl[k], sst)
+                    events(t0 + k * dt, vrel, touching, pen)
                 else:  # the tilted, moving pad of a ship underway, in the pad's frame
+                    assert ship is not None
                     fx, fy, fz, bx, by, bz, touching, pen, vrel = ship.forces_scalar(xs, k)
                     events(t0 + k * dt, vrel, touching, pen)
                 ak = (ak[0] + fx * inv_m, ak[1] + fy * inv_m, ak[2] + fz * inv_m)

@@ -22,8 +22,9 @@ from numpy.typing import NDArray
 
 from sitl_bridge.deck import DeckHeave
 from sitl_bridge.ship import ShipPreset, ShipTrack, ship_preset
+from sitl_bridge.ship_gear import OneContact, build_one_contact
 from sitl_bridge.ship_motion import N_CHANNELS, ShipWaves
-from sitl_bridge.ship_pad import PadPose, ShipContact, pad_contact_rows_one, pad_pose, pad_pose_one
+from sitl_bridge.ship_pad import PadPose, ShipContact, pad_pose, pad_pose_one
 from sitl_bridge.ship_rao import load_rao_table, rao_table_path
 from sitl_bridge.wind import Wind
 from sitl_bridge.world_config import WorldConfig
@@ -107,10 +108,17 @@ class WorldShip:
         self.radius_m = cfg.pad_radius_m
         self._series = ForcingSeries(self.waves, wind, N_CHANNELS * batch, cfg.dt_s,
                                      cfg.physics_rate_hz, cfg.vehicle.k_w_n_s_m)
-        self.contact = ShipContact(cfg.vehicle, contact_params, batch)  # type: ignore[arg-type]
+        # the gear's stick-slip friction on the ship (sitl_bridge.ship_gear): a vehicle at rest on
+        # the deck stays put under side forces below mu_s N
+        self.contact = ShipContact(cfg.vehicle, contact_params, batch, stick_dt_s=cfg.dt_s)  # type: ignore[arg-type]
         self._lever_t = (float(self.lever_frd_m[0]), float(self.lever_frd_m[1]), float(self.lever_frd_m[2]))
+        self._one: OneContact | None = None
+        if batch == 1:  # one vehicle: the pad's frame, the transform and the gear in one function
+            self._one = build_one_contact(cfg.vehicle, contact_params, self.contact.gear.feet_frd_m,  # type: ignore[arg-type]
+                                          self.track, self._lever_t, self.z_g_m, cfg.dt_s)
         self._pending: tuple[float, int, tuple[Array, Array, Array]] | None = None
         self._prev: tuple[Array, Array] | None = None  # (top z, |pad vz| + r |w|) at the last end
+        self._prev_one: tuple[float, float] | None = None  # the same for one ship, floats
 
     def _pose(self, t: Array, val: Array, der: Array, dd: Array) -> PadPose:
         shape = (t.size, N_CHANNELS, self.batch)
@@ -142,6 +150,10 @@ class WorldShip:
         return z - self.radius_m * np.sqrt(r20 * r20 + r21 * r21), speed
 
     def _top_one(self, row: tuple[Array, Array, Array]) -> tuple[Array, Array]:
+        z, speed = self._top_floats(row)
+        return np.array([z]), np.array([speed])
+
+    def _top_floats(self, row: tuple[Array, Array, Array]) -> tuple[float, float]:
         v, d = row[0][0].tolist(), row[1][0].tolist()
         hv, ph, th, hvd, phd, thd = v[2], v[3], v[4], d[2], d[3], d[4]
         lx, ly, lz = self._lever_t
@@ -150,7 +162,7 @@ class WorldShip:
         z = -self.z_g_m - hv + r20 * lx + r21 * ly + r22 * lz
         vz = -hvd - ct * thd * lx + (ct * cf * phd - st * sf * thd) * ly - (st * cf * thd + ct * sf * phd) * lz
         speed = abs(vz) + self.radius_m * (abs(phd) + abs(thd))
-        return np.array([z - self.radius_m * math.sqrt(r20 * r20 + r21 * r21)]), np.array([speed])
+        return z - self.radius_m * math.sqrt(r20 * r20 + r21 * r21), speed
 
     def chunk(self, k0: int, t0: float, n: int) -> ShipChunk:
         """The pad at the chunk's last step k0 + n (t0 = k0 dt, evaluated when asked) and its
@@ -159,8 +171,10 @@ class WorldShip:
         series = self._series.deck_series(k0, t0, n)  # (n + 1, 7 B): kept for activate
         row = (series[0][n:], series[1][n:], series[2][n:])
         self._pending = (t0, n, series)
-        top, speed = self._top(row)
         big_t = n * self.dt_s
+        if self.batch == 1:  # plain floats for one ship (the same formulas)
+            return self._chunk_one(t_end, row, big_t)
+        top, speed = self._top(row)
         if self._prev is None:
             self._prev = (top, speed)
         top_prev, speed_prev = self._prev
@@ -169,17 +183,26 @@ class WorldShip:
         sea_z = -row[0][0, (N_CHANNELS - 1) * self.batch:]
         return ShipChunk(self, t_end, row, np.minimum(top, top_prev) - margin, sea_z)
 
+    def _chunk_one(self, t_end: float, row: tuple[Array, Array, Array], big_t: float) -> ShipChunk:
+        """:meth:`chunk`'s bound for one ship on floats (the same operations)."""
+        top, speed = self._top_floats(row)
+        prev = self._prev_one if self._prev_one is not None else (top, speed)
+        margin = max(speed, prev[1]) * big_t + 0.5 * TOP_ACCEL_BOUND_M_S2 * big_t**2 + 0.01
+        self._prev_one = (top, speed)
+        sea_z = -row[0][0, N_CHANNELS - 1:]
+        return ShipChunk(self, t_end, row, np.array([min(top, prev[0]) - margin]), sea_z)
+
     def activate(self) -> None:
         """The pad's pose at every step of the chunk of the last :meth:`chunk`, for the contact."""
         assert self._pending is not None
         t0, n, (val, der, dd) = self._pending
-        t: Array = t0 + self.dt_s * np.arange(n + 1, dtype=float)
-        make_rows = None
-        if self.batch == 1:  # one vehicle on floats (the B = 1 reference): steps 0..n - 1
-            def make_rows() -> list[tuple[float, ...]]:
-                return pad_contact_rows_one(self.track, t0, self.dt_s, val[:n].tolist(), der[:n].tolist(),
-                                            self._lever_t, self.z_g_m)
-        self.contact.set_source(lambda: self._pose(t, val, der, dd), make_rows)
+        def make_pose() -> PadPose:
+            t: Array = t0 + self.dt_s * np.arange(n + 1, dtype=float)
+            return self._pose(t, val, der, dd)
+
+        self.contact.set_source(make_pose)
+        if self._one is not None:  # one vehicle: the generated contact on the motions at steps 0..n - 1
+            self.contact.set_one(self._one, t0, self.dt_s, val[:n], der[:n])
 
     def at(self, t_s: float) -> PadPose:
         """The pad's pose at one time (K = 1), exact (no interpolation)."""

@@ -18,6 +18,7 @@ import time
 
 from sitl_bridge.flight_control import InnerSetpoint
 from sitl_bridge.world import World, WorldConfig
+from tools.bench_load import cpu_busy, load_since
 
 
 def _world(ship: str, batch: int, start: str) -> tuple[World, InnerSetpoint]:
@@ -30,7 +31,8 @@ def _world(ship: str, batch: int, start: str) -> tuple[World, InnerSetpoint]:
 
 
 def _bench(ship: str, batch: int, start: str, sim_s: float, spc: int, repeats: int) -> tuple[float, float]:
-    """(paper, ship) medians in us per physics step, the repeats of the two interleaved (the
+    """(paper, ship) medians in us of this process's CPU time per physics step (a loaded machine
+    stretches the wall clock, much less the CPU time), the repeats of the two interleaved (the
     shared machine's load then weighs on both alike)."""
     worlds = [_world("paper", batch, start), _world(ship, batch, start)]
     n_calls = max(1, int(round(sim_s * worlds[0][0].config.physics_rate_hz / spc)))
@@ -39,10 +41,10 @@ def _bench(ship: str, batch: int, start: str, sim_s: float, spc: int, repeats: i
     res: list[list[float]] = [[], []]
     for _ in range(repeats):
         for i, (w, sp) in enumerate(worlds):
-            t = time.perf_counter()
+            t = time.process_time()
             for _ in range(n_calls):
                 w.step(sp, spc)
-            res[i].append((time.perf_counter() - t) / (n_calls * spc) * 1e6)
+            res[i].append((time.process_time() - t) / (n_calls * spc) * 1e6)
     return statistics.median(res[0]), statistics.median(res[1])
 
 
@@ -57,13 +59,15 @@ def main(argv: list[str] | None = None) -> int:
     if a.repeats < 1 or a.seconds <= 0 or a.batch < 1 or a.steps_per_call < 1:
         print("bench_ship: --repeats, --seconds, --batch, --steps-per-call must be positive", file=sys.stderr)
         return 2
-    print(f"median us per physics step ({a.steps_per_call} steps per call, {a.repeats} repeats)")
+    load0 = cpu_busy()
+    print(f"median CPU us per physics step ({a.steps_per_call} steps per call, {a.repeats} repeats)")
     for label, batch, start, sim_s in (("B=1, flying", 1, "hover", a.seconds),
                                        ("B=1, on the pad", 1, "landed", a.seconds),
                                        (f"B={a.batch}, flying", a.batch, "hover", a.seconds / 10),
                                        (f"B={a.batch}, on the pad", a.batch, "landed", a.seconds / 10)):
         base, ship = _bench(a.ship, batch, start, sim_s, a.steps_per_call, a.repeats)
         print(f"  {label:22s} paper {base:9.2f}   {a.ship} 10 kn {ship:9.2f}   ratio {ship / base:5.2f}")
+    print(f"  ({load_since(load0)})")
     return 0
 
 

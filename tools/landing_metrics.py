@@ -303,8 +303,8 @@ def compute_metrics(series: LandingSeries, contacts: ContactSummary, bounds: Bou
     wave_offs = np.asarray(wave_offs, dtype=np.int64)
     if final_phase is None:
         final_phase = [PHASE_NAMES[int(c)] for c in phase[-1]]
-    final_phase = np.asarray(list(final_phase), dtype=object)
-    unresolved = ~np.isin(final_phase, LANDED_NAMES)  # a wave-off, hold, failure, or still flying
+    final_names = np.asarray(list(final_phase), dtype=object)
+    unresolved = ~np.isin(final_names, LANDED_NAMES)  # a wave-off, hold, failure, or still flying
 
     # a first contact while the vehicle was not meant to touch (hover, track, wave-off, hold) is a
     # deck strike, whatever the contact model called it (the server does not know the phase)
@@ -339,7 +339,7 @@ def compute_metrics(series: LandingSeries, contacts: ContactSummary, bounds: Bou
         "in_sea": contacts.in_sea.copy(),
         "bounces": contacts.bounces.copy(),
         "wave_offs": wave_offs,
-        "final_phase": final_phase,
+        "final_phase": final_names,
         "success": success,
     }
 
@@ -409,7 +409,8 @@ def run_arrays(ticks: Mapping[str, Sequence[Any]], record: Mapping[str, Any], me
     """The tick-rate arrays of one run: the companion's columns and the truth interpolated at the ticks.
 
     ``ticks``: columns of ``ticks.csv``; ``record``: :func:`sitl_bridge.record.load_record`'s
-    ``{"arrays": ...}``. The reference ``H``, ``dH/dt`` comes from the tick log's ``ref_h_m``,
+    ``{"arrays": ...}`` (with a ship underway, ``metadata.world_config.ship`` not ``paper``, the true
+    deck is the pad's height less ``pad_above_deck_m``). The reference ``H``, ``dH/dt`` comes from the tick log's ``ref_h_m``,
     ``ref_rate_m_s`` where written, else from the measured error it flew:
     ``H = h - d_s - e_1`` and ``dH/dt = dh/dt - dd_s/dt - e_2`` with the tick's own measured values
     (the measurement noise cancels, it is in both).
@@ -433,13 +434,20 @@ def run_arrays(ticks: Mapping[str, Sequence[Any]], record: Mapping[str, Any], me
         return np.interp(t, tr, np.asarray(v, dtype=float))
 
     pos, vel = m("pos_ned_m"), m("vel_ned_m_s")
+    heave, heave_rate = m("heave_m"), m("heave_rate_m_s")
+    world = (record.get("metadata") or {}).get("world_config") or {}
+    if str(world.get("ship", "paper")) != "paper":
+        # a ship underway (issue 13): the world's "heave" is the pad's motion about its mean height
+        # above the waterline; the deck the controller flies is the pad less pad_above_deck_m
+        heave = -m("pad_pos_ned_m")[:, 2] - pad_above_deck_m
+        heave_rate = -m("pad_vel_ned_m_s")[:, 2]
     roll, pitch, yaw = frames.euler_from_quat(m("q_ned_to_frd"))
     out: dict[str, Any] = {
         "time_s": t, "phase": phase,
         "x_m": at(pos[:, 0]), "y_m": at(pos[:, 1]), "h_m": at(-pos[:, 2]),
         "vx_m_s": at(vel[:, 0]), "vy_m_s": at(vel[:, 1]), "vh_m_s": at(-vel[:, 2]),
         "roll_rad": at(roll), "pitch_rad": at(pitch), "yaw_rad": at(np.unwrap(yaw)),
-        "heave_m": at(m("heave_m")), "heave_rate_m_s": at(m("heave_rate_m_s")),
+        "heave_m": at(heave), "heave_rate_m_s": at(heave_rate),
         "heave_accel_m_s2": at(m("heave_accel_m_s2")),
         "pad_x_m": at(m("pad_pos_ned_m")[:, 0]), "pad_y_m": at(m("pad_pos_ned_m")[:, 1]),
         "true_thrust_n": at(m("thrust_n")),

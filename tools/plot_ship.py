@@ -1,13 +1,17 @@
-"""Figures of the ship underway: its track and the pad's from above, and the pad's six motions.
+"""Figures of the ship underway: its track and the pad's from above, the pad's six motions, and
+the deck's tilt at touchdown.
 
     python tools/plot_ship.py --ship frigate --speed-kn 10 --sea-state 5 --wave-from-deg 0 --out DIR
+    python tools/plot_ship.py --campaign CAMPAIGN_DIR [--out DIR]
 
-Runs :class:`sitl_bridge.world.World` (one member, the vehicle resting on the pad, so that the
-vehicle's ground track is the deck's) for ``--seconds`` and writes ``ship_track.png`` (the
+The first runs :class:`sitl_bridge.world.World` (one member, the vehicle resting on the pad, so that
+the vehicle's ground track is the deck's) for ``--seconds`` and writes ``ship_track.png`` (the
 ship's centre of motion, the pad and the vehicle from above, north up) and ``pad_motions.png``
 (surge, sway, heave of the pad about its mean track, the deck's roll, pitch and yaw about the
-course). The deck tilt at touchdown needs a landing on the moving ship (the companion's side,
-not yet done).
+course). The second reads a ship campaign's ``landings.csv`` (``python -m tools.campaign --ships
+...``) and writes ``deck_tilt_at_touchdown.png`` (:func:`plot_deck_tilt`): the deck's roll and pitch
+at each touchdown against the profile's deck limits, per ship preset, and their distributions.
+matplotlib is imported inside the functions (an optional extra).
 """
 
 from __future__ import annotations
@@ -21,12 +25,31 @@ import numpy as np
 
 from companion.errors import ConfigError
 from companion.frames import euler_from_quat
-from sitl_bridge.flight_control import InnerSetpoint
-from sitl_bridge.sea import sea_state
-from sitl_bridge.world import World, WorldConfig
+from tools.campaign.plots import DECK_TILT_PNG, plot_deck_tilt
+
+__all__ = ["DECK_TILT_PNG", "main", "plot_deck_tilt"]
+
+def _campaign(directory: str, out: str | None) -> int:
+    from tools.campaign.results import read_csv
+
+    src = Path(directory) / "landings.csv"
+    if not src.is_file():
+        print(f"plot_ship: {src}: no landings.csv (expected a campaign's output directory)", file=sys.stderr)
+        return 2
+    try:
+        path = plot_deck_tilt(read_csv(src), Path(out or directory) / DECK_TILT_PNG)
+    except (ValueError, KeyError) as exc:
+        print(f"plot_ship: {src}: {exc}", file=sys.stderr)
+        return 2
+    print(f"plot_ship: wrote {path}")
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
+    from sitl_bridge.flight_control import InnerSetpoint
+    from sitl_bridge.sea import sea_state
+    from sitl_bridge.world import World, WorldConfig
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ship", default="frigate")
     ap.add_argument("--speed-kn", type=float, default=10.0)
@@ -36,8 +59,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sea-state", type=int, default=5)
     ap.add_argument("--seconds", type=float, default=120.0)
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--out", default=".")
+    ap.add_argument("--out", default=None, help="output directory (default: . or the campaign's)")
+    ap.add_argument("--campaign", default=None, metavar="DIR",
+                    help="a ship campaign's output: write its deck tilt at touchdown figure instead")
     a = ap.parse_args(argv)
+    if a.campaign is not None:
+        return _campaign(a.campaign, a.out)
+    a.out = a.out or "."
     try:
         cfg = WorldConfig(ship=a.ship, ship_speed_kn=a.speed_kn, ship_course_deg=a.course_deg,
                           ship_turn_rate_deg_s=a.turn_rate_deg_s, sea=sea_state(a.sea_state),

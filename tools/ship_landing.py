@@ -91,6 +91,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "companion/data/profile_paper.yaml; e.g. relative_estimator: true, touchdown_rule: predicted)")
     p.add_argument("--hover-thrust-error", type=float, default=None, metavar="FRACTION",
                    help="the simulated autopilot's hover parameter is the true hover thrust times 1 + FRACTION")
+    p.add_argument("--pad-sensor", action="store_true",
+                   help="a downward camera sees the pad's marker: LANDING_TARGET on its own UDP link (sitl-bridge "
+                        "--pad-sensor-url, companion --pad-sensor); needs a profile with pad_sensor: true, e.g. "
+                        "companion/data/profile_beyond_pad.yaml")
     p.add_argument("--accept-gains-outside-limits", action="store_true",
                    help="let the companion fly a gain file outside the vehicle's limits (companion.gain_fit)")
     p.add_argument("--gcs-url", default=None,
@@ -263,6 +267,10 @@ def run(args: argparse.Namespace) -> int:
             "--link-timeout", "30", "--max-time", f"{args.timeout:g}", "-v"]
     if not args.realtime:
         comp += ["--time-source", "telemetry"]  # every decision at a frame: a seeded run repeats
+    if getattr(args, "pad_sensor", False):  # the pad camera's own link (sitl_bridge/pad_sensor.py, companion/pad_sensor.py)
+        pad_port = free_udp_port()
+        sim += ["--pad-sensor-url", f"udpout:127.0.0.1:{pad_port}"]
+        comp += ["--pad-sensor", f"udpin:127.0.0.1:{pad_port}"]
     if args.hold:
         comp += ["--profile", str(hold_profile(out / "profile_hold.yaml", args.hold_time))]
     elif args.profile:

@@ -47,7 +47,8 @@ from companion.errors import ShipLandingError
 
 log = logging.getLogger(__name__)
 
-OBJECTIVE_CHOICES = ("nominal", "critical-alpha", "noise-optimal", "touchdown", "integral")
+OBJECTIVE_CHOICES = ("nominal", "critical-alpha", "noise-optimal", "touchdown", "integral", "integral-noise-optimal")
+INTEGRAL_OBJECTIVES = ("integral", "integral-noise-optimal")
 DEFAULT_CONTROL_RATE_HZ = 50.0
 """The profile's control rate (companion/data/profile_paper.yaml ``control_rate_hz``)."""
 DEFAULT_COMMAND_DELAY_S = 0.02
@@ -94,6 +95,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"integral: the command delay (default {DEFAULT_COMMAND_DELAY_S:g} s, the motor time constant)")
     p.add_argument("--hover-error", type=float,
                    help=f"integral: hover-thrust error (fraction) the certificate absorbs (default {DEFAULT_DESIGN_HOVER_ERROR:g})")
+    p.add_argument("--estimator-profile", type=Path, metavar="PROFILE",
+                   help="integral objectives: the control bound counts the noise this landing profile's relative "
+                        "estimator leaves (3 sigma of its deck filter, E / 3 white noise in), not the raw E; the file "
+                        "(schema 2.1) then flies only with that estimator (docs/gain-file.md)")
     p.add_argument("--sweep", metavar="A0:A1:N", help="sweep alpha (nominal and noise-expanded), with a progress bar")
     p.add_argument("--output", "-o", type=Path, help="write the gain file here")
     p.add_argument("--plot", type=Path, metavar="DIR", help="write the paper's Fig. 2 and Fig. 4 as PNG into DIR")
@@ -245,7 +250,9 @@ def resolve_inputs(args: argparse.Namespace) -> dict[str, Any]:
         inputs["source"] = str(inputs.get("source", "")) + "; overridden on the command line"
     if args.sweep is not None:
         inputs["sweep"] = args.sweep
-    if inputs["objective"] == "integral":
+    if inputs["objective"] in INTEGRAL_OBJECTIVES:
+        if args.estimator_profile is not None:
+            inputs["estimator_profile"] = str(args.estimator_profile)
         for key, opt, default in (("control_rate_hz", args.control_rate_hz, DEFAULT_CONTROL_RATE_HZ),
                                   ("command_delay_s", args.command_delay_s, DEFAULT_COMMAND_DELAY_S),
                                   ("hover_error", args.hover_error, DEFAULT_DESIGN_HOVER_ERROR)):
@@ -325,30 +332,76 @@ def synthesise(inputs: dict[str, Any], *, quiet: bool = True):
     )
 
 
+def command_noise(inputs: dict[str, Any]) -> tuple[list[float] | None, dict[str, Any] | None]:
+    """``(E_c, where from)`` of ``--estimator-profile`` (None, None without it): the 3-sigma the
+    profile's deck filter leaves of white noise ``E / 3`` at the design's control rate."""
+    path = inputs.get("estimator_profile")
+    if path is None:
+        return None, None
+    from companion.control.estimator import EstimatorParams
+    from companion.errors import ConfigError
+    from companion.estimator_loop import filtered_noise_3sigma
+    from companion.profile import load_profile
+
+    try:
+        prof = load_profile(Path(path))
+    except ConfigError as exc:
+        raise InputError(f"--estimator-profile {path}: {exc}") from None
+    if prof.relative_estimator is not True:
+        raise InputError(f"--estimator-profile {path}: relative_estimator is off (expected a profile that flies the "
+                         f"estimator, e.g. companion/data/profile_beyond.yaml)")
+    e = np.asarray(inputs["noise_bound"], dtype=float)
+    e_c = filtered_noise_3sigma(EstimatorParams.from_profile(prof), 1.0 / float(inputs["control_rate_hz"]), e / 3.0)
+    e_c = np.minimum(np.ceil(e_c * 1e6) / 1e6, e)  # rounded up (a reader recomputes it and compares)
+    return [float(v) for v in e_c], {"profile": Path(path).name,
+                                     "estimator_deck": [float(v) for v in prof.estimator_deck],
+                                     "control_rate_hz": float(inputs["control_rate_hz"])}
+
+
 def synthesise_integral(inputs: dict[str, Any], command: str) -> dict[str, Any]:
-    """The ``integral`` objective (:func:`gains.integral.design_integral`): the schema-2 mapping."""
+    """The ``integral`` objectives (:func:`gains.integral.design_integral`; ``integral-noise-optimal``:
+    :func:`gains.integral_search.design_integral_noise_optimal` started from the schema-1
+    noise-optimal gain with an integrator, else from the ``integral`` design): the schema-2 mapping."""
     from gains.integral import IntegralDesign, design_integral, integral_limit_for_hover_error
     from gains.writer import integral_mapping, provenance
 
-    res = design_integral(
-        inputs["delta_ship_m_s2"], inputs["delta_wind_m_s2"], inputs["noise_bound"], float(inputs["u_max_m_s2"]),
-        control_rate_hz=float(inputs["control_rate_hz"]), command_delay_s=float(inputs["command_delay_s"]),
-        integral_limit_m_s2=integral_limit_for_hover_error(float(inputs["hover_error"])),
-        alpha=float(inputs["alpha"]) if inputs.get("alpha_explicit") else None,
-        design=IntegralDesign(solver=inputs["solver"]))
+    e_c, e_from = command_noise(inputs)
+    lim = integral_limit_for_hover_error(float(inputs["hover_error"]))
+    common: dict[str, Any] = dict(control_rate_hz=float(inputs["control_rate_hz"]), command_delay_s=float(inputs["command_delay_s"]),
+                  integral_limit_m_s2=lim, command_noise_bound=e_c)
+    args = (inputs["delta_ship_m_s2"], inputs["delta_wind_m_s2"], inputs["noise_bound"], float(inputs["u_max_m_s2"]))
+
+    def sdp_design() -> Any:
+        return design_integral(*args, **common, alpha=float(inputs["alpha"]) if inputs.get("alpha_explicit") else None,
+                               design=IntegralDesign(solver=inputs["solver"]))
+
+    if inputs["objective"] == "integral":
+        res = sdp_design()
+    else:
+        from gains.design import heave_disturbances
+        from gains.integral_search import design_integral_noise_optimal
+        from gains.optimize import optimize_gain
+        from gains.result import InfeasibleDesign
+
+        k12 = optimize_gain(heave_disturbances(inputs["delta_ship_m_s2"], inputs["delta_wind_m_s2"]),
+                            inputs["noise_bound"], float(inputs["u_max_m_s2"]), objective="noise-optimal").k
+        try:
+            res = design_integral_noise_optimal(*args, **common, k0=[k12[0], k12[1], 0.7 * k12[0]])
+        except InfeasibleDesign:  # that start does not fit the thrust margin: start from the SDP design
+            res = design_integral_noise_optimal(*args, **common, k0=sdp_design().k)
     prov = provenance(dict(inputs), res.nominal.solver, command=command)
     e = inputs["noise_bound"]
     return integral_mapping(
         res, delta_ship_m_s2=float(inputs["delta_ship_m_s2"]), delta_wind_m_s2=float(inputs["delta_wind_m_s2"]),
         u_max_m_s2=float(inputs["u_max_m_s2"]), noise_bound=(float(e[0]), float(e[1])), mass_kg=float(inputs["mass_kg"]),
         sea_state=inputs.get("sea_state"), wind_kt=inputs.get("wind_kt"), phase_budget_rad=0.35,
-        notes=str(inputs.get("source", "")), prov=prov)
+        notes=str(inputs.get("source", "")), prov=prov, objective=str(inputs["objective"]), command_noise_from=e_from)
 
 
 def integral_summary(mapping: dict[str, Any], inputs: dict[str, Any]) -> dict[str, Any]:
     d = mapping["design"]
     return {
-        "objective": "integral", "alpha": d["alpha"], "K": mapping["K"], "K_integral": mapping["K_integral"],
+        "objective": d["objective"], "alpha": d["alpha"], "K": mapping["K"], "K_integral": mapping["K_integral"],
         "closed_loop_eigenvalues": mapping["closed_loop_eigenvalues"], "P_nominal": mapping["P_nominal"],
         "P_noise": mapping["P_noise"], "P_noise_tight": mapping["P_noise_tight"], "tau": d["tau"],
         "tau_noise": d["tau_noise"], "tau_noise_tight": d["tau_noise_tight"], "bounds": mapping["bounds"],
@@ -480,7 +533,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         written = None
         result: dict[str, Any] = {}
         make_design = args.output is not None or args.sweep is None or args.objective is not None
-        if make_design and inputs["objective"] == "integral":
+        if make_design and inputs["objective"] in INTEGRAL_OBJECTIVES:
             mapping = synthesise_integral(inputs, "synth-gains " + shlex.join(argv_list))
             if args.output is not None:
                 from gains.writer import write_mapping

@@ -37,6 +37,22 @@ A state that is not finite (no data yet, a NaN sample) restarts from the next fi
 filter when a sample is farther than ``reset_m`` from its prediction (the procedure switching
 between the frozen and the live pad).
 
+**The pad sensor** (profile ``pad_sensor``; :class:`PadBias`; ``companion/pad_sensor.py`` feeds it):
+a downward camera's LANDING_TARGET gives the pad relative to the vehicle, ``r = pad - vehicle``,
+measured directly. The telemetry's relative state ``pad - p_reported`` differs from it by the
+autopilot's own position error ``c`` (reported minus true: its EKF's station-keeping error, its
+height drift), which nothing else observes (deck and vehicle share the local frame). Per NED
+axis a scalar Kalman filter of ``c``, a random walk (intensity ``q``)::
+
+    c' = c + w,   E[w^2] = q dt;      m = p_hat(t_c) - pad(t_c) + r  =  c + noise (variance R)
+
+with ``p_hat`` this estimator's filtered position at the capture time ``t_c`` (interpolated in a
+short history), ``pad`` the live deck data there; ``P`` is propagated exactly (``P += q dt``;
+``K = P / (P + R)``, ``c += K (m - c)``, ``P = (1 - K) P``), the first fix sets ``c = m``,
+``P = R``, and an innovation beyond ``gate`` sigmas is refused (counted). The laws then fly on
+``p_hat - c``: the relative state with the autopilot's bias removed (``docs/control.md``,
+"The pad sensor"). Without fixes ``c`` is 0 and nothing changes.
+
 Batch: the state is one array ``(..., 18)`` (up 0-3, north 4-7, east 8-11, deck 12-14, the
 three input accelerations 15-17). :meth:`RelativeEstimator.filter` works on any batch shape;
 :meth:`RelativeEstimator.filter_one` is the same arithmetic on Python floats (the daemon's
@@ -47,6 +63,7 @@ in one order, so the two are equal bit for bit (``tests/companion/test_estimator
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -171,6 +188,145 @@ def _deck(x0: Any, x1: Any, x2: Any, y0: Any, y1: Any, dt: Any,
     return p0 + lg[0] * i0 + lg[1] * i1, p1 + lg[2] * i0 + lg[3] * i1, x2 + lg[4] * i0 + lg[5] * i1, i0
 
 
+@dataclass(frozen=True)
+class PadSensorParams:
+    """The pad sensor's fusion (``pad_sensor_*`` of the landing profile, module notes)."""
+
+    angle_sigma_rad: float
+    range_sigma_m: float
+    range_sigma_frac: float
+    extra_sigma_m: tuple[float, float]
+    """Horizontal and vertical sigma of the rest of ``m``: the filtered position, the deck data."""
+    bias_psd_m2_s: tuple[float, float]
+    """Intensity ``q`` of the bias random walk, horizontal and vertical (m^2/s)."""
+    gate_sigma: float
+    history_s: float
+
+    @classmethod
+    def from_profile(cls, p: LandingProfile) -> PadSensorParams:
+        n = p.pad_sensor_noise
+        return cls(float(n[0]), float(n[1]), float(n[2]), (float(p.pad_sensor_extra_sigma_m[0]),
+                   float(p.pad_sensor_extra_sigma_m[1])), (float(p.pad_sensor_bias_psd_m2_s[0]),
+                   float(p.pad_sensor_bias_psd_m2_s[1])), float(p.pad_sensor_gate_sigma), float(p.pad_sensor_max_age_s))
+
+    def variance(self, distance_m: float) -> tuple[float, float, float]:
+        """``R`` (3,) of one fix at ``distance_m``: the camera's angle noise across the line of
+        sight (N, E), its range noise along it (D), plus :attr:`extra_sigma_m`."""
+        h = (self.angle_sigma_rad * distance_m) ** 2 + self.extra_sigma_m[0] ** 2
+        v = (self.range_sigma_m + self.range_sigma_frac * distance_m) ** 2 + self.extra_sigma_m[1] ** 2
+        return (h, h, v)
+
+
+class PadBias:
+    """The autopilot's position error ``c`` (NED) from the pad sensor's fixes (module notes).
+
+    Batch shape ``()`` (the daemon's), in plain floats (a tick's budget); the caller gives the
+    telemetry time of each step (:meth:`clock`) and the fixes (:meth:`add_fix`); :meth:`step`
+    runs inside the estimator's."""
+
+    def __init__(self, params: PadSensorParams) -> None:
+        self.params = params
+        q_h, q_v = params.bias_psd_m2_s
+        self._q = (q_h, q_h, q_v)
+        self._c = [math.nan, math.nan, math.nan]
+        self._p = [math.nan, math.nan, math.nan]
+        self._known = False
+        self._t_next = math.nan
+        self._t_last = math.nan
+        self._hist: deque[tuple[float, float, float, float]] = deque()
+        self._pending: list[tuple[float, tuple[float, ...], tuple[float, ...], tuple[float, ...]]] = []
+        self.counts = {"fused": 0, "gated": 0, "stale": 0}
+
+    @property
+    def c(self) -> Array:
+        """``c`` (NED, m; NaN before the first fix)."""
+        return np.array(self._c)
+
+    @property
+    def p(self) -> Array:
+        """Its variance per axis (m^2)."""
+        return np.array(self._p)
+
+    def clock(self, t_s: float) -> None:
+        """The telemetry time of the coming step (the receiver calls it at each poll)."""
+        self._t_next = float(t_s)
+
+    def add_fix(self, t_capture_s: float, rel_ned_m: Any, pad_ned_m: Any, var_m2: Any) -> None:
+        """One LANDING_TARGET: the pad relative to the vehicle (NED, m) at ``t_capture_s``, the live
+        pad there (NED, m), the fix's variance ``R`` (3,); fused at the next :meth:`step`."""
+        self._pending.append((float(t_capture_s), tuple(float(v) for v in rel_ned_m),
+                              tuple(float(v) for v in pad_ned_m), tuple(float(v) for v in var_m2)))
+
+    def correction(self) -> tuple[float, float, float]:
+        """``c`` where known, else 0 (NED, m)."""
+        if not self._known:
+            return (0.0, 0.0, 0.0)
+        return (self._c[0], self._c[1], self._c[2])
+
+    def _position_at(self, t: float) -> tuple[float, float, float] | None:
+        h = self._hist
+        if not h or t > h[-1][0] + 1e-6 or t < h[0][0] - 1e-6:
+            return None
+        for k in range(len(h) - 1, 0, -1):  # the capture is a few ticks back: search from the end
+            t0, t1 = h[k - 1][0], h[k][0]
+            if t >= t0:
+                a, b = h[k - 1], h[k]
+                w = (t - t0) / (t1 - t0) if t1 > t0 else 1.0
+                return (a[1] + (b[1] - a[1]) * w, a[2] + (b[2] - a[2]) * w, a[3] + (b[3] - a[3]) * w)
+        return (h[0][1], h[0][2], h[0][3])
+
+    def step(self, pn: float, pe: float, pd: float) -> None:
+        """After the estimator's step: note ``p_hat`` (NED) at this step's time, propagate ``P``,
+        fuse the pending fixes in the order they came."""
+        t = self._t_next
+        if not math.isfinite(t + pn + pe + pd):
+            self._pending.clear()
+            return
+        h = self._hist
+        if h and t <= h[-1][0]:
+            h.clear()  # the clock went back (a new run of the filter): start the history again
+        dt = t - self._t_last if math.isfinite(self._t_last) else 0.0
+        self._t_last = t
+        h.append((t, pn, pe, pd))
+        while h[0][0] < t - self.params.history_s:
+            h.popleft()
+        c, p, q = self._c, self._p, self._q
+        if self._known and dt > 0.0:
+            for i in range(3):
+                p[i] = p[i] + q[i] * dt
+        gate2 = self.params.gate_sigma ** 2
+        for tc, rel, pad, var in self._pending:
+            ph = self._position_at(tc)
+            if ph is None:
+                self.counts["stale"] += 1
+                continue
+            m = [ph[i] - pad[i] + rel[i] for i in range(3)]
+            if not self._known:
+                c, p = m, list(var)
+                self._c, self._p = c, p
+                self._known = True
+                self.counts["fused"] += 1
+                continue
+            nu = [m[i] - c[i] for i in range(3)]
+            s = [p[i] + var[i] for i in range(3)]
+            if any(nu[i] * nu[i] > gate2 * s[i] for i in range(3)):
+                self.counts["gated"] += 1
+                continue
+            for i in range(3):
+                k = p[i] / s[i]
+                c[i] = c[i] + k * nu[i]
+                p[i] = (1.0 - k) * p[i]
+            self.counts["fused"] += 1
+        self._pending.clear()
+
+    def reset_history(self) -> None:
+        """Forget the position history and the pending fixes (``c``, ``P`` are kept: the
+        autopilot's error outlives a restart of the filters)."""
+        self._hist.clear()
+        self._pending.clear()
+        self._t_last = math.nan
+
+
 class RelativeEstimator:
     """The vehicle's (up, north, east) and the deck's steady-state Kalman filters (module notes).
 
@@ -189,10 +345,21 @@ class RelativeEstimator:
         self._ld = tuple(float(v) for v in self.gain_deck.ravel())
         self._reset_m = float(params.reset_m)
         self.x: Array = np.full(self.batch_shape + (N_STATE,), np.nan)
+        self.pad: PadBias | None = None
+        """The pad sensor's bias filter (:meth:`enable_pad_sensor`; None: off, the default)."""
+
+    def enable_pad_sensor(self, params: PadSensorParams) -> PadBias:
+        """Fuse the pad sensor (batch shape ``()`` only); returns its :class:`PadBias`."""
+        if self.batch_shape:
+            raise ValueError(f"the pad sensor fuses at batch shape (), not {self.batch_shape}")
+        self.pad = PadBias(params)
+        return self.pad
 
     def reset(self) -> None:
         """Forget everything: every filter restarts from its next finite sample."""
         self.x = np.full(self.batch_shape + (N_STATE,), np.nan)
+        if self.pad is not None:
+            self.pad.reset_history()
 
     # -- the input: what the vehicle was asked for ------------------------------------------------
     def set_input(self, thrust_n: Any, tilt_cos: Any, tilt_vector: Any, mass_kg: float) -> None:
@@ -239,6 +406,9 @@ class RelativeEstimator:
         new[..., _IN:] = x[..., _IN:]
         self.x = new
         est_pos = np.stack([new[..., _N], new[..., _E], -new[..., _UP]], axis=-1)
+        if self.pad is not None:
+            self.pad.step(*(float(v) for v in est_pos))
+            est_pos = est_pos - np.array(self.pad.correction())
         est_vel = np.stack([new[..., _N + 1], new[..., _E + 1], -new[..., _UP + 1]], axis=-1)
         est_pad = np.stack(np.broadcast_arrays(pad[..., 0], pad[..., 1], -new[..., _DECK]), axis=-1)
         est_pad_v = np.stack(np.broadcast_arrays(pad_v[..., 0], pad_v[..., 1], -new[..., _DECK + 1]), axis=-1)
@@ -266,6 +436,11 @@ class RelativeEstimator:
             out[_DECK], out[_DECK + 1], out[_DECK + 2] = y0, y1, 0.0
         out[_IN], out[_IN + 1], out[_IN + 2] = x[_IN], x[_IN + 1], x[_IN + 2]
         self.x = np.array(out)
+        if self.pad is not None:
+            pn, pe, pd = out[_N], out[_E], -out[_UP]
+            self.pad.step(pn, pe, pd)
+            cn, ce, cd = self.pad.correction()
+            return (pn - cn, pe - ce, pd - cd, out[_N + 1], out[_E + 1], -out[_UP + 1], -out[_DECK], -out[_DECK + 1])
         return (out[_N], out[_E], -out[_UP], out[_N + 1], out[_E + 1], -out[_UP + 1], -out[_DECK], -out[_DECK + 1])
 
     # -- views ------------------------------------------------------------------------------------
@@ -280,5 +455,5 @@ class RelativeEstimator:
         return self.x[..., _UP + 3]
 
 
-__all__ = ["ChannelNoise", "EstimatorParams", "N_STATE", "RelativeEstimator", "channel_model", "deck_model",
+__all__ = ["ChannelNoise", "EstimatorParams", "N_STATE", "PadBias", "PadSensorParams", "RelativeEstimator", "channel_model", "deck_model",
            "discretise", "steady_gain"]

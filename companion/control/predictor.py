@@ -56,6 +56,8 @@ class DeckPredictor:
         self.coef = np.full((self.b, self.order), np.nan)
         self.mean = np.zeros(self.b)
         self.fit_t = np.full(self.b, -math.inf)
+        self.resid_var = np.full(self.b, np.nan)
+        """The fit's one-step residual variance (m^2), from which :meth:`forecast_sigma` states the error."""
         self._bin_one = -1  # the B = 1 fast path's current bin
 
     # -- samples --------------------------------------------------------------------------------
@@ -142,12 +144,15 @@ class DeckPredictor:
         lags = np.stack([y[:, p - 1 - j:n - 1 - j] for j in range(p)], axis=2)  # (R, n - p, p)
         target = y[:, p:]
         coef = np.full((rows.size, p), np.nan)
+        var = np.full(rows.size, np.nan)
         for r in range(rows.size):  # the minimum-norm least-squares solution (SVD): exact on sines
             try:
                 coef[r] = np.linalg.lstsq(lags[r], target[r], rcond=self.rcond)[0]
             except np.linalg.LinAlgError:
-                pass
+                continue
+            var[r] = float(np.mean(np.square(target[r] - lags[r] @ coef[r])))
         self.coef[rows] = coef
+        self.resid_var[rows] = var
         self.mean[rows] = mean[:, 0]
         self.fit_t[rows] = t_s
 
@@ -171,6 +176,26 @@ class DeckPredictor:
             y.append(nxt)
         seq = np.stack(y[p - 2:], axis=1) + self.mean[rows, None]
         out[rows] = seq
+        return out
+
+    def forecast_sigma(self, steps: int) -> Array:
+        """(B, steps): the stated 1-sigma error of the forecast's future bins 1 .. ``steps`` (the
+        columns after the two samples of :meth:`forecast`), NaN where no fit. The AR model's own
+        error: the residual variance ``s^2`` of the fit through the recursion's impulse response
+        (the psi weights ``psi_0 = 1``, ``psi_j = sum_i a_i psi_(j-i)``), ``sigma_m^2 = s^2
+        sum_(j < m) psi_j^2`` (Box & Jenkins, the forecast error of an AR process). Zero on a pure
+        sine; on a seeded stochastic deck it matches the measured error (``tests/companion/
+        test_predictor.py``, docs/control.md section 10)."""
+        p = self.order
+        a = self.coef  # (B, p), NaN: no fit
+        psi = np.zeros((self.b, steps))
+        psi[:, 0] = 1.0
+        for j in range(1, steps):
+            acc = np.zeros(self.b)
+            for i in range(1, min(j, p) + 1):
+                acc = acc + a[:, i - 1] * psi[:, j - i]
+            psi[:, j] = acc
+        out: Array = np.sqrt(self.resid_var[:, None] * np.cumsum(psi * psi, axis=1))
         return out
 
 

@@ -71,7 +71,10 @@ class TouchdownParams:
     press_margin_m: float = 0.0
     spread_s: float = 0.5
     """Half-width of the contact time's uncertainty the closing speed is taken worst over."""
-    """Press once the estimated height above the deck surface is within this of ``contact_height_m``."""
+    touch_force_m_s2: float = 0.0
+    """Press as soon as the contact detector's low-passed push reaches this (the pad has been
+    touched; 0: off). ``press_margin_m``: press once the estimated height above the deck surface
+    is within this of ``contact_height_m``."""
 
     @classmethod
     def from_profile(cls, p: Any, vehicle: Any) -> TouchdownParams:
@@ -80,7 +83,7 @@ class TouchdownParams:
                    float(p.touchdown_window_s), float(p.touchdown_tolerance_m_s), float(p.touchdown_max_closing_m_s),
                    float(p.deck_predictor[0]), int(p.deck_predictor[1]), float(p.deck_predictor[2]),
                    float(p.final_sink_rate_m_s), float(p.touchdown_press_after_s), float(p.touchdown_press_margin_m),
-                   float(p.touchdown_contact_spread_s))
+                   float(p.touchdown_contact_spread_s), float(getattr(p, "touchdown_touch_force_m_s2", 0.0)))
 
 
 def hold_and_sink(s_c: Any, rc: Any, hc: Any, a: float, tk_rel: Any, vs: float, vf: float = 0.0,
@@ -309,9 +312,14 @@ class TouchdownProcedure:
                                  p.accel_m_s2, float(self.commit_rel[0]), p.sink_rate_m_s, p.press_rate_m_s,
                                  p.contact_height_m, p.press_after_s, float(self.press_rel[0]))
 
-    def step(self, t_s: float, dt_s: float, descending: Any, t_rel: Array, desc: Any, e1: Any, e2: Any) -> None:
+    def step(self, t_s: float, dt_s: float, descending: Any, t_rel: Array, desc: Any, e1: Any, e2: Any,
+             push_m_s2: Any = None) -> None:
         """After a command: the members descending and in the hold wait (``dt_s`` more), and the
-        rule decides whether they commit now (``e1``, ``e2``: the controller's error)."""
+        rule decides whether they commit now (``e1``, ``e2``: the controller's error); a member in
+        the slow sink presses when its estimated height reaches the pad (``press_margin_m``) or when
+        ``push_m_s2`` (the contact detector's low-passed push, NaN: none yet) reaches
+        ``touch_force_m_s2`` (the pad touched: a slow touch alone lets the gear's spring lift a
+        vehicle near hover thrust off again)."""
         if not descending.any() or desc is None:
             return
         tc = np.broadcast_to(np.asarray(desc.sink_start_s, dtype=float), (self.b,))
@@ -326,6 +334,8 @@ class TouchdownProcedure:
                                   p.press_rate_m_s, p.contact_height_m, p.press_after_s, self.press_rel)[0]
             with np.errstate(invalid="ignore"):
                 at_pad = sinking & (np.asarray(e1, dtype=float) + h_ref <= p.contact_height_m + p.press_margin_m)
+                if p.touch_force_m_s2 > 0.0 and push_m_s2 is not None:
+                    at_pad |= sinking & (np.asarray(push_m_s2, dtype=float).reshape(self.b) >= p.touch_force_m_s2)
             self.press_rel = np.where(at_pad, s_c - self.commit_rel, self.press_rel)
         if not waiting.any():
             return

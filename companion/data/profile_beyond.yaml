@@ -1,6 +1,8 @@
 # The landing profile beyond the paper (issue 14): the paper's profile (profile_paper.yaml) with
-# the relative-state Kalman estimator and the predicted touchdown rule on. Fly it with a gain
-# file of gains/files/ (e.g. `--gains matched`); `companion --profile companion/data/profile_beyond.yaml`.
+# the relative-state Kalman estimator and the predicted touchdown rule on. Fly it with its own
+# gain file, gains/files/ssN_beyond.yaml (certified with this estimator; the companion refuses a
+# file whose certificate does not cover the loop with the filter inside, docs/control.md section 7);
+# `companion --profile companion/data/profile_beyond.yaml --gains gains/files/ss6_beyond.yaml`.
 # The paper's reproduction stays profile_paper.yaml (docs/reproduction.md).
 # Heights are above the deck's heave surface d_s, as the paper's H (e1 = h - d_s - H);
 # the ship reports the pad, d_s = pad height - pad_above_deck_m.
@@ -86,7 +88,7 @@ rx_budget_ms: 5.0               # input read per loop iteration at most (a flood
 relative_estimator: true        # true: the laws fly on steady-state Kalman estimates (companion/control/estimator.py)
 estimator_vertical: [0.02, 0.02, 3.4e-3, 0.05, 8.0e-4, 0.01]  # sigmas (m, m/s); intensities of p, v, velocity bias, disturbance
 estimator_lateral: [0.047, 0.047, 8.0e-3, 0.2, 5.0e-5, 0.01]
-estimator_deck: [0.047, 0.047, 1.0]   # pad height / rate sigma (E / 3), heave jerk intensity; [0.047, 0.3, 100] keeps the worst case inside P_noise
+estimator_deck: [0.047, 0.047, 1.0]   # pad height / rate sigma (E / 3), heave jerk intensity; certifies ssN_beyond / ssN_integral; [0.047, 0.3, 100] also the schema-1 files, at ~1.6x the impulse
 estimator_reset_m: 0.5
 touchdown_rule: predicted            # predicted: hold above the pad, commit a slow sink at the predicted calmest moment
 touchdown_sink_rate_m_s: 0.03
@@ -96,5 +98,6 @@ touchdown_tolerance_m_s: 0.005
 touchdown_max_closing_m_s: 0.12
 touchdown_contact_spread_s: 0.0
 touchdown_press_after_s: 1.0
-touchdown_press_margin_m: 0.02
+touchdown_press_margin_m: 0.0    # predicted: press at the estimated pad height (0.02 pressed before a low sea's contact: docs/control.md section 10)
+touchdown_touch_force_m_s2: 0.6  # predicted: press as soon as the detector's push shows the touch (before contact it stayed under 0.3 at sea state 3)
 deck_predictor: [0.2, 8, 40.0]  # sample (s), AR order, history (s)

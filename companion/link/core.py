@@ -24,7 +24,7 @@ from companion.autopilot import MAV_AUTOPILOT_INVALID, AutopilotKind
 from companion.errors import LinkError
 from companion.link.config import LinkConfig
 from companion.link.health import HealthMixin
-from companion.link.packer import SetpointPacker
+from companion.link.packer import FramePacker, SetpointPacker
 from companion.link.protocol import MAV_SEVERITY_INFO, MAV_STATE_ACTIVE, MAV_TYPE_ONBOARD_CONTROLLER
 from companion.link.receive import ReceiveMixin
 from companion.link.samples import AttitudeSample, DeckSample, HeartbeatInfo, PositionSample
@@ -49,6 +49,7 @@ class CompanionLink(ReceiveMixin, TransactionsMixin, HealthMixin):
         self.ap = autopilot
         self.ship = ship if ship is not None and ship is not autopilot else None
         self.cfg = config or LinkConfig()
+        self._transports = [self.ap] + ([self.ship] if self.ship is not None else [])
         self.clock = clock
         self.position: PositionSample | None = None
         self.attitude: AttitudeSample | None = None
@@ -79,6 +80,8 @@ class CompanionLink(ReceiveMixin, TransactionsMixin, HealthMixin):
         self._params: dict[str, ParamTransaction] = {}
         self._next_heartbeat_s: float | None = None
         self._telemetry_s: float = 0.0
+        self._nvf: FramePacker | None = None
+        self._nvi: FramePacker | None = None
         self._packer = self._make_packer()
         self.defer_replies = False
         """Frame-driven (a lockstep simulator): what the link would send on its own when an answer
@@ -97,22 +100,34 @@ class CompanionLink(ReceiveMixin, TransactionsMixin, HealthMixin):
         id), oldest first: the service's landing requests (:mod:`companion.service`); bounded."""
         for t in self.transports:
             t.skip = self.skip_kind  # ignored ids counted without a decode (companion.link.fastpath)
+            t.fast_decode = self._no_observer  # pymavlink's messages for a pre-flight observer
 
     # -- transports ----------------------------------------------------------------------------
 
+    def _no_observer(self) -> bool:
+        return not self.rx_observers
+
     def _make_packer(self) -> SetpointPacker | None:
+        """The setpoint's packer (and those of NAMED_VALUE_FLOAT / _INT) for a pymavlink MAVLink 2
+        connection; None (pymavlink's encoders) for anything else."""
+        self._nvf = self._nvi = None
         try:
             from companion.mav import mavlink2  # type: ignore[attr-defined, unused-ignore]
 
             if isinstance(self.ap.mav, mavlink2.MAVLink):
+                self._nvf = FramePacker(mavlink2.MAVLink_named_value_float_message, mavlink2.x25crc)
+                self._nvi = FramePacker(mavlink2.MAVLink_named_value_int_message, mavlink2.x25crc)
                 return SetpointPacker(mavlink2)
         except Exception:  # noqa: BLE001 - no fast path, pymavlink's encoder is used
-            pass
+            self._nvf = self._nvi = None
         return None
 
     @property
     def transports(self) -> list[Transport]:
-        return [self.ap] + ([self.ship] if self.ship is not None else [])
+        ts = self._transports
+        if ts[0] is not self.ap or (ts[1] if len(ts) > 1 else None) is not self.ship:  # reassigned
+            ts = self._transports = [self.ap] + ([self.ship] if self.ship is not None else [])
+        return ts
 
     @property
     def factory(self) -> Any:
@@ -120,7 +135,11 @@ class CompanionLink(ReceiveMixin, TransactionsMixin, HealthMixin):
         return self.ap.mav
 
     def fileno_list(self) -> list[int]:
-        return [fd for t in self.transports if (fd := t.fileno()) is not None]
+        ts = self.transports
+        if len(ts) == 1:
+            fd = ts[0].fileno()
+            return [] if fd is None else [fd]
+        return [fd for t in ts if (fd := t.fileno()) is not None]
 
     def wait_readable(self, timeout_s: float) -> bool:
         """Block until a transport is readable or ``timeout_s`` passes (never longer)."""
@@ -164,13 +183,25 @@ class CompanionLink(ReceiveMixin, TransactionsMixin, HealthMixin):
             tb, self.cfg.vehicle_system_id, self.cfg.autopilot_component_id, int(type_mask), qq, r[0], r[1], r[2],
             float(thrust)))
 
+    def _raw_ok(self) -> bool:
+        """The packers' conditions (:mod:`companion.link.packer`): an unsigned link that writes frames."""
+        mav = self.ap.mav
+        return (self._packer is not None and not getattr(getattr(mav, "signing", None), "sign_outgoing", False)
+                and hasattr(self.ap.conn, "write"))
+
     def send_named_value_float(self, time_boot_ms: int, name: str, value: float) -> None:
-        self._send(self.factory.named_value_float_encode(int(time_boot_ms) & 0xFFFFFFFF, name.encode("ascii")[:10],
-                                                         float(value)))
+        tb, nm, v = int(time_boot_ms) & 0xFFFFFFFF, name.encode("ascii")[:10], float(value)
+        if self._nvf is not None and self._raw_ok():
+            self.ap.send_raw(self._nvf.pack(self.ap.mav, tb, nm, v))
+            return
+        self._send(self.factory.named_value_float_encode(tb, nm, v))
 
     def send_named_value_int(self, time_boot_ms: int, name: str, value: int) -> None:
-        self._send(self.factory.named_value_int_encode(int(time_boot_ms) & 0xFFFFFFFF, name.encode("ascii")[:10],
-                                                       max(-2**31, min(2**31 - 1, int(value)))))
+        tb, nm, v = int(time_boot_ms) & 0xFFFFFFFF, name.encode("ascii")[:10], max(-2**31, min(2**31 - 1, int(value)))
+        if self._nvi is not None and self._raw_ok():
+            self.ap.send_raw(self._nvi.pack(self.ap.mav, tb, nm, v))
+            return
+        self._send(self.factory.named_value_int_encode(tb, nm, v))
 
     def send_command_ack(self, command: int, result: int, target: tuple[int, int], result_param2: int = 0) -> None:
         """COMMAND_ACK to ``target`` (system, component): the answer to a command addressed to

@@ -10,9 +10,10 @@ MAVLink 2 header alone (marker, length, flags: bytes 0..2; source 5..6; id 7..9)
 link ignores by its source and id (``skip(src_sys, src_comp, msg_id)``, the link's rule,
 :meth:`companion.link.receive.ReceiveMixin.skip_kind`) becomes a :class:`SkippedFrame` after its
 CRC (with the id's CRC_EXTRA) is checked: a corrupt one goes the full way and is counted as bad,
-as before. Every other frame is decoded by pymavlink's own ``MAVLink.decode`` (CRC, signature,
-fields) without the byte parser's per-call bookkeeping, a decode error becoming pymavlink's
-BAD_DATA as its robust parser makes it. Anything else (MAVLink 1, a signed frame, incompatible
+as before. The messages read at every frame (:data:`companion.link.fastdecode.FAST_IDS`) are
+decoded straight from the dialect's layout (:mod:`companion.link.fastdecode`), every other frame
+by pymavlink's own ``MAVLink.decode`` (CRC, signature, fields), both without the byte parser's
+per-call bookkeeping, a decode error becoming pymavlink's BAD_DATA as its robust parser makes it. Anything else (MAVLink 1, a signed frame, incompatible
 flags, garbage, a truncated tail) returns None: the caller parses the whole datagram the
 ordinary way, so that every odd case keeps its one, tested, path.
 
@@ -23,17 +24,18 @@ checks both.
 
 from __future__ import annotations
 
-import struct
 from collections.abc import Callable
 from typing import Any
 
+from companion.link.fastdecode import FAST_IDS as _FAST_IDS
+from companion.link.fastdecode import crc_ok as _crc_ok
+from companion.link.fastdecode import decode as _fast_decode
 from companion.mav import mavlink2  # type: ignore[attr-defined, unused-ignore]
 
 _MAP: dict[int, Any] = mavlink2.mavlink_map
-_CRC: Any = mavlink2.x25crc
 _BadData: Any = mavlink2.MAVLink_bad_data
 _MAVError: Any = mavlink2.MAVError
-_CRC16 = struct.Struct("<H")
+_CRC_EXTRA: dict[int, bytes] = {i: bytes((int(c.crc_extra),)) for i, c in _MAP.items()}
 
 SkipRule = Callable[[int, int, int], "str | None"]
 """``(src_sys, src_comp, msg_id)`` -> the ignored kind (``rx_ignored``) of a frame the link does
@@ -71,17 +73,53 @@ class SkippedFrame:
 
 def crc_ok(frame: bytes, msg_id: int) -> bool:
     """The frame's CRC-16/MCRF4XX over header and payload with the id's CRC_EXTRA (unsigned)."""
-    crc = _CRC(frame[1:-2] + bytes((_MAP[msg_id].crc_extra,))).crc
-    return bool(crc == _CRC16.unpack_from(frame, len(frame) - 2)[0])
+    return _crc_ok(frame, _CRC_EXTRA[msg_id])
 
 
-def split_frames(data: bytes, mav: Any, skip: SkipRule) -> list[Any] | None:
+def split_frames(data: bytes, mav: Any, skip: SkipRule, fast_ids: frozenset[int] = _FAST_IDS) -> list[Any] | None:
     """The messages of ``data`` if it is a run of whole unsigned MAVLink 2 frames, else None.
 
-    Ignored frames (by ``skip``, CRC valid) are :class:`SkippedFrame`; the others decoded with
-    ``mav.decode`` (pymavlink's ``MAVLink``; its receive counters kept as its parser keeps them).
+    Ignored frames (by ``skip``, CRC valid) are :class:`SkippedFrame`; those of ``fast_ids``
+    decoded by :func:`companion.link.fastdecode.decode`, the others with ``mav.decode``
+    (pymavlink's ``MAVLink``; its receive counters kept as its parser keeps them).
     """
     n = len(data)
+    if n >= 12 and data[0] == 0xFD and data[2] == 0 and n == 12 + data[1]:
+        spans: list[tuple[int, int]] | None = [(0, n)]  # one whole frame: the usual datagram
+    else:
+        spans = _spans(data, n)
+    if spans is None:
+        return None
+    out: list[Any] = []
+    for a, b in spans:
+        frame = data if b - a == n else data[a:b]
+        msg_id = frame[7] | (frame[8] << 8) | (frame[9] << 16)
+        mav.total_bytes_received += b - a
+        if msg_id in _MAP:
+            kind = skip(frame[5], frame[6], msg_id)
+            if kind is not None:
+                if crc_ok(frame, msg_id):
+                    mav.total_packets_received += 1
+                    out.append(SkippedFrame(frame[5], frame[6], msg_id, kind, frame))
+                    continue
+            elif msg_id in fast_ids:
+                fm = _fast_decode(frame, msg_id)  # the messages read at every frame (fastdecode)
+                if fm is not None:
+                    mav.total_packets_received += 1
+                    out.append(fm)
+                    continue
+        try:
+            m = mav.decode(bytearray(frame))
+        except _MAVError as reason:
+            m = _BadData(bytearray(frame), reason.message)
+            mav.total_receive_errors += 1
+        mav.total_packets_received += 1
+        out.append(m)
+    return out
+
+
+def _spans(data: bytes, n: int) -> list[tuple[int, int]] | None:
+    """The (start, end) of each frame of a run of whole unsigned MAVLink 2 frames, else None."""
     off = 0
     spans: list[tuple[int, int]] = []
     while off < n:
@@ -92,22 +130,4 @@ def split_frames(data: bytes, mav: Any, skip: SkipRule) -> list[Any] | None:
             return None
         spans.append((off, end))
         off = end
-    out: list[Any] = []
-    for a, b in spans:
-        frame = data[a:b]
-        msg_id = frame[7] | (frame[8] << 8) | (frame[9] << 16)
-        mav.total_bytes_received += b - a
-        if msg_id in _MAP:
-            kind = skip(frame[5], frame[6], msg_id)
-            if kind is not None and crc_ok(frame, msg_id):
-                mav.total_packets_received += 1
-                out.append(SkippedFrame(frame[5], frame[6], msg_id, kind, frame))
-                continue
-        try:
-            m = mav.decode(bytearray(frame))
-        except _MAVError as reason:
-            m = _BadData(bytearray(frame), reason.message)
-            mav.total_receive_errors += 1
-        mav.total_packets_received += 1
-        out.append(m)
-    return out
+    return spans

@@ -35,3 +35,36 @@ class SetpointPacker:
         crc = self._x25(body[1:])
         crc.accumulate(self._crc_extra)
         return body + struct.pack("<H", crc.crc)
+
+
+class FramePacker:
+    """Any message of scalar and character fields packed straight into a MAVLink 2 frame, from its
+    pymavlink class (the wire struct, ``orders``, CRC_EXTRA): byte for byte what its ``*_encode``
+    + ``pack`` produce (tests/companion/test_link.py), for the small messages the daemon sends
+    often (NAMED_VALUE_FLOAT ``ell_*``, NAMED_VALUE_INT). Unsigned links only, as
+    :class:`SetpointPacker`."""
+
+    def __init__(self, msgtype: Any, x25: Any):
+        if any(n != 1 for n in msgtype.lengths):  # pymavlink's own test for "no arrays"
+            raise ValueError(f"{msgtype.msgname}: only scalar and character fields")
+        self._payload = struct.Struct(msgtype.unpacker.format)
+        self._crc_extra = bytes([msgtype.crc_extra])
+        self._msgid = int(msgtype.id)
+        self._x25 = x25
+        self._header = struct.Struct("<BBBBBBBHB")
+        n = len(msgtype.fieldnames)
+        wire = [0] * n
+        for i in range(n):  # declaration field i sits at wire position orders[i]
+            wire[msgtype.orders[i]] = i
+        self._wire = tuple(wire)
+
+    def pack(self, mav: Any, *fields: Any) -> bytes:
+        """The frame of the message with ``fields`` in declaration order (the ``*_encode`` order)."""
+        payload = self._payload.pack(*[fields[i] for i in self._wire])
+        payload = payload.rstrip(b"\x00") or payload[:1]
+        head = self._header.pack(0xFD, len(payload), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
+                                 self._msgid & 0xFFFF, self._msgid >> 16)
+        body = head + payload
+        crc = self._x25(body[1:])
+        crc.accumulate(self._crc_extra)
+        return body + struct.pack("<H", crc.crc)

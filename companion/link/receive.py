@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from companion.autopilot import MAV_AUTOPILOT_INVALID, AutopilotKind
+from companion.link.fastdecode import FastMessage
 from companion.link.fastpath import SkippedFrame
 from companion.link.samples import AttitudeSample, DeckSample, HeartbeatInfo, PositionSample
 from companion.link.validate import (
@@ -113,16 +114,24 @@ class ReceiveMixin:
         last becomes a ``position`` event (the others are stale: counted as ``ticks_skipped``).
         """
         deadline = None if budget_s is None else time.monotonic() + float(budget_s)
-        msgs: list[Any] = []
-        for t in self.transports:
-            msgs.extend(t.drain(deadline))
+        transports = self.transports
+        if len(transports) == 1:
+            msgs = transports[0].drain(deadline)
+        else:
+            msgs = []
+            for t in transports:
+                msgs.extend(t.drain(deadline))
         now = self.clock()
+        if not msgs:
+            return []
         events: list[LinkEvent] = []
         last_pos_index = -1
+        observers = self.rx_observers
+        dispatch = self._dispatch
         for msg in msgs:
-            for observe in self.rx_observers:
+            for observe in observers:
                 observe(msg, now)
-            ev = self._dispatch(msg, now)
+            ev = dispatch(msg, now)
             if ev is not None:
                 if ev.kind == "position":
                     if last_pos_index >= 0:
@@ -161,18 +170,21 @@ class ReceiveMixin:
         if msg.__class__ is SkippedFrame:
             self._skipped(msg, now)
             return None
-        try:
-            mtype = msg.get_type()
-            src_sys = msg.get_srcSystem()
-            src_comp = msg.get_srcComponent()
-        except Exception:  # noqa: BLE001
-            self._reject("?", "malformed")
-            return None
-        if mtype[:8] == "UNKNOWN_":
-            self._unknown_id(msg)
-            return None
-        buf: Any = getattr(msg, "_msgbuf", None)
-        v1 = bool(buf) and buf[0] == 0xFE and msg.get_msgId() not in MAVLINK1_ACCEPTED_IDS
+        if isinstance(msg, FastMessage):  # decoded by the fast path: a MAVLink 2 frame of the dialect
+            mtype, src_sys, src_comp, v1 = msg._type, msg._src_sys, msg._src_comp, False
+        else:
+            try:
+                mtype = msg.get_type()
+                src_sys = msg.get_srcSystem()
+                src_comp = msg.get_srcComponent()
+            except Exception:  # noqa: BLE001
+                self._reject("?", "malformed")
+                return None
+            if mtype[:8] == "UNKNOWN_":
+                self._unknown_id(msg)
+                return None
+            buf: Any = getattr(msg, "_msgbuf", None)
+            v1 = bool(buf) and buf[0] == 0xFE and msg.get_msgId() not in MAVLINK1_ACCEPTED_IDS
         cfg = self.cfg
         try:
             if src_sys == cfg.vehicle_system_id and src_comp == cfg.autopilot_component_id:

@@ -279,14 +279,17 @@ class TransactionsMixin:
 
     def _retry_due(self, now: float) -> None:
         """Resend or time out the pending commands and parameters whose deadline passed."""
-        for tx in list(self._commands.values()):
+        pending = TxState.PENDING
+        # only those due now (a cheap pass: every loop iteration calls this), each checked again
+        # when its turn comes, as the earlier ones' outcomes may have finished it
+        for tx in [c for c in self._commands.values() if c.state is pending and now >= c.deadline_s]:
             if tx.done or now < tx.deadline_s:
                 continue
             if tx.attempts >= tx.max_attempts:
                 self._finish(tx, TxState.FAILED, f"{tx.label}: no COMMAND_ACK after {tx.attempts} attempts")
             else:
                 self._send_command(tx, now)
-        for ptx in list(self._params.values()):
+        for ptx in [p for p in self._params.values() if p.state is pending and now >= p.deadline_s]:
             if ptx.done or now < ptx.deadline_s:
                 continue
             if ptx.attempts >= ptx.max_attempts:

@@ -23,7 +23,8 @@ from collections.abc import Callable, Collection
 from typing import Any
 
 from companion.errors import ConfigError, LinkError
-from companion.link.fastpath import SkipRule, split_frames
+from companion.link.fastdecode import FAST_IDS, FastMessage
+from companion.link.fastpath import SkippedFrame, SkipRule, split_frames
 from companion.link.stream import StreamFramer
 from companion.link.validate import BAD_DATA_REASONS, frame_msg_id
 from companion.signing import PX4_UNSIGNED_ALLOWED, SigningMonitor, setup_signing
@@ -66,6 +67,10 @@ class Transport:
         """The link's rule for frames it ignores (set by :class:`companion.link.CompanionLink`):
         with it, ignored ids are counted without being decoded; None: every frame decoded."""
         self._skip_now: SkipRule | None = None
+        self.fast_decode: Callable[[], bool] | None = None
+        """Whether the read messages may be decoded by :mod:`companion.link.fastdecode` now (set by
+        the link: not while a pre-flight observer watches); None: whenever the fast path runs."""
+        self._fast_ids_now: frozenset[int] = FAST_IDS
         self._sock_of: Any = None
         self._sock: socket.socket | None = None
 
@@ -132,7 +137,7 @@ class Transport:
         mav = self.conn.mav
         skip = self._skip_now
         if skip is not None:
-            fast = split_frames(data, mav, skip)
+            fast = split_frames(data, mav, skip, self._fast_ids_now)
             if fast is not None:
                 return fast
         msgs = mav.parse_buffer(data) or []
@@ -242,7 +247,10 @@ class Transport:
         sock = self._udp_socket()
         # the fast path's conditions hold for the whole drain (the parser is empty between datagrams)
         self._skip_now = self.skip if self.skip is not None and self._fast_ok(self.conn.mav) else None
+        self._fast_ids_now = FAST_IDS if self.fast_decode is None or self.fast_decode() else frozenset()
         stream = self.framer is not None
+        if sock is not None and not stream and self._skip_now is not None:
+            return self._drain_udp(sock, deadline_s)
         pending: list[Any] = []
         n = 0
         nbytes = 0
@@ -302,6 +310,67 @@ class Transport:
                 except Exception:  # noqa: BLE001
                     pass
             out.append(msg)
+        return out
+
+    def _drain_udp(self, sock: socket.socket, deadline_s: float | None) -> list[Any]:
+        """:meth:`drain` of a UDP connection on the fast path (signing off): the same reads,
+        budget, counts and log as the general loop, with the checks the fast path's messages
+        cannot fail (:class:`SkippedFrame`, :class:`FastMessage`: CRC-checked, never BAD_DATA nor
+        an unknown id) left out. Every datagram waiting is read (the socket drained) within the
+        budget, so that one wake-up handles a whole burst."""
+        out: list[Any] = []
+        counters = self.counters
+        tlog = self.tlog
+        conn = self.conn
+        server = getattr(conn, "udp_server", False)
+        rxbuf = self._rxbuf
+        view = memoryview(rxbuf)
+        max_drain = self.max_drain
+        n = 0
+        while True:
+            if n >= max_drain or (deadline_s is not None and n and time.monotonic() >= deadline_s):
+                counters["budget_exhausted"] += 1
+                break
+            try:
+                try:
+                    nbytes, addr = sock.recvfrom_into(rxbuf)
+                except (BlockingIOError, InterruptedError):
+                    break
+                except OSError as exc:
+                    if exc.errno in (errno.EAGAIN, errno.EWOULDBLOCK, errno.ECONNREFUSED):
+                        break
+                    raise
+                if server:
+                    conn.clients.add(addr)
+                    conn.clients_last_alive[addr] = time.time()
+                msgs = self._parse_datagram(bytes(view[:nbytes]))
+            except Exception as exc:  # noqa: BLE001 - a parser or socket error must not stop the loop
+                counters["rx_errors"] += 1
+                if counters["rx_errors"] == 1:
+                    log.warning("%s: receive failed: %s", self.name, exc)
+                break
+            if not msgs:
+                n += 1
+                continue
+            for msg in msgs:
+                n += 1
+                cls = msg.__class__
+                if cls is not SkippedFrame and not isinstance(msg, FastMessage):
+                    try:
+                        mtype = msg.get_type()
+                    except Exception:  # noqa: BLE001
+                        self._bad("bad_other")
+                        continue
+                    if mtype == "BAD_DATA":
+                        self._bad(self._bad_reason(msg))
+                        continue
+                counters["rx"] += 1
+                if tlog is not None:
+                    try:
+                        tlog.write(msg.get_msgbuf())
+                    except Exception:  # noqa: BLE001
+                        pass
+                out.append(msg)
         return out
 
     def _unknown_signed_ok(self, msg: Any) -> bool:

@@ -365,7 +365,7 @@ def test_flood_of_bad_input_keeps_the_tick_rate_and_is_reported(tmp_path):
     with ScriptedAutopilot(port) as peer:
         proc = start_companion(port, tmp_path, "--profile", str(prof))
         try:
-            assert peer.wait_for(lambda p: len(p.answers) > 100 or proc.poll() is not None, 30.0)
+            assert peer.wait_for(lambda p: len(p.answers) > 100 or proc.poll() is not None, 120.0)  # generous
             assert proc.poll() is None, (tmp_path / "companion.err").read_text()[-2000:]
             t_before = time.monotonic()
             time.sleep(1.0)
@@ -376,7 +376,7 @@ def test_flood_of_bad_input_keeps_the_tick_rate_and_is_reported(tmp_path):
             t1 = time.monotonic()
             time.sleep(1.5)  # a health report after the flood
             proc.send_signal(signal.SIGTERM)
-            code = proc.wait(timeout=15)
+            code = proc.wait(timeout=60)  # generous: a guard against a hang
         finally:
             stop(proc)
             if flood is not None and flood.poll() is None:

@@ -30,6 +30,8 @@ GAINSET_FIELDS = {
     "provenance", "path", "sha256",
     # schema 2 (integral action); defaults for a schema-1 file
     "k_integral", "integral_limit_m_s2", "u_feedback_m_s2", "control_rate_hz", "command_delay_s", "p_augmented",
+    # schema 2.1 (the control bound counts the noise the relative estimator leaves); None otherwise
+    "command_noise_bound",
 }
 
 

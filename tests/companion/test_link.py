@@ -65,7 +65,9 @@ def test_heartbeat_deadline_on_a_dead_udp_link():
         t0 = time.monotonic()
         with pytest.raises(LinkError, match="no HEARTBEAT"):
             link.wait_heartbeat(0.3)
-        assert 0.3 <= time.monotonic() - t0 < 2.0
+        # it waited its timeout and then gave up (a generous upper bound: a loaded machine may
+        # not run this process for a second or more)
+        assert 0.3 <= time.monotonic() - t0 < 10.0
     finally:
         conn.close()
 

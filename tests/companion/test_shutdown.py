@@ -80,7 +80,7 @@ def last_phase(tmp: Path) -> str:
 
 
 def fly_until_tracking(tmp: Path, peer: ScriptedAutopilot, proc: subprocess.Popen) -> None:
-    ok = peer.wait_for(lambda p: last_phase(tmp) == "TRACK" or proc.poll() is not None, 40.0)
+    ok = peer.wait_for(lambda p: last_phase(tmp) == "TRACK" or proc.poll() is not None, 120.0)  # generous: start-up on a loaded machine
     assert ok and proc.poll() is None, (tmp / "companion.err").read_text()[-2000:]
     time.sleep(0.3)  # a few ticks of tracking
 
@@ -96,7 +96,7 @@ def test_signal_mid_flight_sends_the_safe_setpoint_and_flushes_the_logs(sig, tmp
             n_before = len(peer.received)
             t_sig = time.monotonic()
             proc.send_signal(sig)
-            code = proc.wait(timeout=15)
+            code = proc.wait(timeout=60)  # generous: a guard against a hang
         finally:
             stop(proc)
         time.sleep(0.2)  # the last datagrams

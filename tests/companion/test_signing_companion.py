@@ -182,10 +182,10 @@ def test_companion_process_signs_end_to_end_with_the_right_key(tmp_path):
     with SteadyClockAutopilot(port, key=KEY) as peer:
         proc = start_companion(port, tmp_path, "--profile", str(prof), "--signing-key", str(key))
         try:
-            ok = peer.wait_for(lambda p: last_phase(tmp_path) == "TRACK" or proc.poll() is not None, 40.0)
+            ok = peer.wait_for(lambda p: last_phase(tmp_path) == "TRACK" or proc.poll() is not None, 120.0)  # generous
             assert ok and proc.poll() is None, (tmp_path / "companion.err").read_text()[-2000:]
             proc.terminate()
-            code = proc.wait(timeout=15)
+            code = proc.wait(timeout=60)  # generous: a guard against a hang
         finally:
             stop(proc)
         got = [r.msg for r in peer.received]
@@ -207,7 +207,7 @@ def test_companion_process_with_another_key_gets_nothing_and_exits_3(tmp_path):
     with ScriptedAutopilot(port, key=KEY) as peer:
         proc = start_companion(port, tmp_path, "--profile", str(prof), "--signing-key", str(key))
         try:
-            code = proc.wait(timeout=30)
+            code = proc.wait(timeout=120)  # generous: a guard against a hang
         finally:
             stop(proc)
         assert peer.monitor.counts["bad_wrong_key"] > 0

@@ -180,3 +180,35 @@ def test_procedure_with_the_rule_float_path_equals_the_arrays():
         runs.append(rows)
     assert np.array_equal(np.array(runs[0]), np.array(runs[1]), equal_nan=True)
     assert np.isfinite(runs[0][-1][4])  # committed
+
+
+class _Descent:
+    """The three numbers of :class:`companion.control.reference.LandingDescent` the rule reads."""
+
+    sink_start_s = 0.0
+    _rc = -0.07
+    _hc = 1.25
+
+
+@pytest.mark.parametrize("touch, push, pressed", [(0.6, 0.3, False), (0.6, 0.7, True), (0.6, math.nan, False),
+                                                  (0.0, 5.0, False)])
+def test_a_touch_seen_by_the_detectors_push_presses_at_once(touch, push, pressed):
+    """In the slow sink, 1.0 s after the commit, the estimated height 5 cm above the pad (the
+    height trigger not met): the sink speeds up now exactly when the push reaches
+    ``touch_force_m_s2`` (0: off); then the reference runs into the press rate."""
+    from companion.control.touchdown import TouchdownProcedure
+
+    proc = TouchdownProcedure(_params(touch_force_m_s2=touch, press_after_s=100.0), 1)
+    desc = _Descent()
+    commit_rel = 1.5  # after the hold starts (t_1 = 0.14 s)
+    proc.commit_rel[0] = commit_rel
+    t_rel = np.array([commit_rel + 1.0])
+    proc.step(40.0, 0.02, np.array([True]), t_rel, desc, np.array([0.05]), np.array([0.0]), np.array([push]))
+    assert (not math.isnan(proc.press_rel[0])) is pressed
+    if pressed:
+        assert proc.press_rel[0] == pytest.approx(1.0)
+        h, hr, ha = proc.reference(t_rel + 0.5, np.array([True]), np.zeros(1), np.zeros(1), np.zeros(1), desc)
+        assert float(hr[0]) == pytest.approx(-VF)  # 0.24 s of ramp at A, then the press rate
+    else:
+        h, hr, ha = proc.reference(t_rel + 0.5, np.array([True]), np.zeros(1), np.zeros(1), np.zeros(1), desc)
+        assert float(hr[0]) == pytest.approx(-VS)

@@ -64,6 +64,7 @@ def test_sweep_with_progress_and_plots(tmp_path, capsys):
     assert all(r["lambda_max_noise"] > r["lambda_max_nominal"] for r in rows)
 
 
+@pytest.mark.slow  # the integral design (the default objective with --sea-state): ~25 s idle
 def test_sea_state_takes_the_bounds_from_the_sea_model(tmp_path, capsys):
     pytest.importorskip("sitl_bridge.bounds")
     out_file = tmp_path / "ss6.yaml"

@@ -28,7 +28,8 @@ from procs import exe as _exe  # noqa: E402
 from procs import free_udp_port as _free_udp_port  # noqa: E402
 from procs import kill as _kill  # noqa: E402
 
-CHECK_TIMEOUT_S = 90.0  # wall: the check itself takes ~3 s, the two start-ups a few more
+CHECK_TIMEOUT_S = 300.0  # wall: the check itself takes ~3 s, the two start-ups a few more;
+# generous, a guard against a hang (a loaded machine took over 90 s)
 
 
 def _check(tmp: Path, persona: str, sim_args: list[str], comp_args: list[str] | None = None) -> dict:

@@ -54,11 +54,18 @@ def _land(persona: str, tmp: Path, seed: int) -> dict:
         sim = subprocess.Popen(
             _exe("sitl-bridge") + ["--url", f"udpout:127.0.0.1:{port}", "--autopilot-type", persona,
                                    "--clock", "lockstep", "--duration", "220", "--seed", str(seed),
+                                   # a generous wall-clock timeout (the default 0.2 s is met by a
+                                   # loaded machine, and three in a row free-run the world): the
+                                   # companion is never silent by design here
+                                   "--lockstep-timeout", "10",
                                    "--record", str(rec), "--log-level", "warning"],
             stdout=subprocess.DEVNULL, stderr=open(tmp / "sim.err", "w"))
         comp = subprocess.Popen(
+            # --time-source telemetry: every decision at a frame, as ship-landing runs it in lockstep,
+            # so that a loaded machine cannot move the engage steps against the world's clock
             _exe("companion") + ["--autopilot", f"udpin:127.0.0.1:{port}", "--log", str(logs),
-                                 "--link-timeout", "60", "--max-time", str(LANDING_TIMEOUT_S - 30)],
+                                 "--link-timeout", "60", "--max-time", str(LANDING_TIMEOUT_S - 30),
+                                 "--time-source", "telemetry"],
             stdout=subprocess.PIPE, stderr=open(tmp / "companion.err", "w"), text=True)
         out, _ = comp.communicate(timeout=LANDING_TIMEOUT_S)
         code = comp.returncode

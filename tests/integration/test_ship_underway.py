@@ -32,16 +32,16 @@ REPRESENTATIVE = {("px4", "beacon")}
 
 def ship_profile(path: Path, deck_source: str) -> Path:
     """The paper's profile with the deck source, the deck limits, the home on the pad (1 s), the
-    heading turned toward the ship's (10 deg/s), ODOMETRY's pad acceleration estimated (0.1 s) and a
-    20 s tracking phase (a lean test: the
-    descent is the paper's)."""
+    heading turned toward the ship's (10 deg/s), ODOMETRY's pad acceleration estimated (0.1 s), the
+    pad's acceleration led 0.3 s (docs/control.md section 11) and a 20 s tracking phase (a lean test:
+    the descent is the paper's)."""
     import yaml
 
     from companion.profile import PAPER_PROFILE_PATH, load_profile
 
     data = yaml.safe_load(PAPER_PROFILE_PATH.read_text(encoding="utf-8"))
     data.update(deck_source=deck_source, home_on_pad_period_s=1.0, track_duration_s=20.0,
-                align_heading_rate_deg_s=10.0, odometry_accel_filter_s=0.1, **LIMITS)
+                align_heading_rate_deg_s=10.0, odometry_accel_filter_s=0.1, pad_accel_lead_s=0.3, **LIMITS)
     path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
     load_profile(path)
     return path

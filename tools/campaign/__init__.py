@@ -20,7 +20,11 @@ in between. The modules, in the order a batch needs them:
   worker processes or on a Dask cluster, with a progress bar on stderr;
 * :mod:`~tools.campaign.summary`, :mod:`~tools.campaign.results`, :mod:`~tools.campaign.plots`: the
   statistics per cell, ``landings.csv`` / ``summary.csv`` / ``summary.json``, the figures;
-* :mod:`~tools.campaign.cli`: ``python -m tools.campaign``.
+* :mod:`~tools.campaign.cli`: ``python -m tools.campaign``;
+* :mod:`~tools.campaign.ship`: the ship underway (``--ships``, ``--ship-speeds-kn``,
+  ``--wave-headings``): the deck's attitude and the pad's acceleration fed to the controller, the
+  deck limits per member, the figures against the moving pad and the wave-offs by cause
+  (``ship_summary.csv``: per preset, speed and wave heading over the sea states).
 
 Seeds: batch ``j`` of a campaign with seed ``s`` on sea ``n`` flies the world seeded with
 ``SeedSequence([s, n, j])``; the persona and the controller are not part of the seed, so PX4 and
@@ -28,6 +32,8 @@ ArduPilot, the invariant-ellipsoid law and the PID baseline meet the same seas, 
 A landing is identified by (seed, sea, batch, member) and depends on the batch size.
 
     python -m tools.campaign --n 200 --sea-states 3,4,5,6,7 --personas px4,ardupilot --controllers ie,pid
+    python -m tools.campaign --n 50 --sea-states 3,4,5,6 --gains matched --profile tools/campaign/ship_profile.yaml \
+        --ships frigate,patrol,workboat --ship-speeds-kn 0,5,10,15 --wave-headings head,bow-quartering,beam,following
 """
 
 from __future__ import annotations
@@ -40,6 +46,7 @@ from tools.campaign.plots import plot_campaign
 from tools.campaign.results import CSV_COLUMNS, read_csv, write_csv, write_outputs
 from tools.campaign.runner import Progress, run_tasks
 from tools.campaign.sequencer import BatchLanding
+from tools.campaign.ship import SHIP_KEYS, WAVE_HEADINGS
 from tools.campaign.spec import (
     ESTIMATOR_ERROR_CHOICES,
     MAX_WORKERS,
@@ -51,7 +58,7 @@ from tools.campaign.spec import (
     CampaignSpec,
     resolve_gain_file,
 )
-from tools.campaign.summary import summarize
+from tools.campaign.summary import ship_table, summarize
 from tools.campaign.thrust import PersonaThrust
 
 __all__ = [
@@ -62,6 +69,8 @@ __all__ = [
     "PERSONAS",
     "PROG",
     "SEA_CHOICES",
+    "SHIP_KEYS",
+    "WAVE_HEADINGS",
     "BatchLanding",
     "BatchTask",
     "CampaignError",
@@ -76,6 +85,7 @@ __all__ = [
     "resolve_gain_file",
     "run_batch",
     "run_tasks",
+    "ship_table",
     "summarize",
     "write_csv",
     "write_outputs",

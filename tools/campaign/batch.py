@@ -10,6 +10,11 @@ control period holding that setpoint (the server's lockstep). The figures are
 :func:`tools.landing_metrics.compute_metrics` on the tick-rate truth
 (:class:`tools.campaign.history.TickHistory`), the same function ``ship-landing`` uses on a run
 directory.
+
+With a ship underway (``BatchTask.ship`` not ``paper``; :mod:`tools.campaign.ship`) the vehicles
+start with the ship's mean velocity, the measurement carries the deck's attitude and the pad's
+acceleration as the profile's deck source gives them, the state machine gets the deck limits per
+member, the truth is taken against the moving pad, and each row gains the ship's columns.
 """
 
 from __future__ import annotations
@@ -29,12 +34,29 @@ from companion.params import load_vehicle
 from companion.profile import load_profile
 from tools.campaign.history import TickHistory
 from tools.campaign.sequencer import BatchLanding
+from tools.campaign.ship import (
+    DeckTiltPeaks,
+    PadAccelEstimate,
+    ship_metrics,
+    ship_row_values,
+    wave_heading_deg,
+    wave_off_causes,
+)
 from tools.campaign.spec import BatchTask, CampaignError, resolve_gain_file
 from tools.campaign.thrust import PersonaThrust
-from tools.landing_metrics import METRIC_KEYS, TRACK, Bounds, ContactSummary, compute_metrics
+from tools.landing_metrics import (
+    METRIC_KEYS,
+    TRACK,
+    Bounds,
+    ContactSummary,
+    LandingSeries,
+    compute_metrics,
+)
 
 if TYPE_CHECKING:
+    from companion.profile import LandingProfile
     from sitl_bridge.sea import SeaState
+    from sitl_bridge.world_outputs import DeckMeasurement
 
 PROGRESS_TICKS = 250
 """Ticks between two progress reports of a batch."""
@@ -67,7 +89,8 @@ def run_batch(task: BatchTask, progress: Callable[[float], None] | None = None) 
     b = int(task.batch)
     est = task.persona if task.estimator_error == "persona" else task.estimator_error
     world = World(WorldConfig(vehicle=vehicle, sea=sea, deck_mode=task.deck, wind_mean_m_s=wind_m_s,
-                              seed=task.world_seed, estimator_error=estimator_error_preset(est)), batch=b)
+                              seed=task.world_seed, estimator_error=estimator_error_preset(est),
+                              **task.ship_fields()), batch=b)
     pt = PersonaThrust(task.persona, vehicle, hover_thrust_error=task.hover_thrust_error)
     pid = PIDGains(**task.pid) if task.pid else None
     ctrl = make_controller(task.controller, gains, vehicle, profile, pt.thrust_mapping(vehicle.mass_kg), (b,), pid=pid)
@@ -81,8 +104,10 @@ def run_batch(task: BatchTask, progress: Callable[[float], None] | None = None) 
                             f"{world.config.physics_rate_hz} Hz")
     dt_tick = n_sub * world.dt_s
     n_ticks = int(math.floor(task.horizon_s / dt_tick + 1e-9)) + 1
-    hist = TickHistory(n_ticks, b, task.keep_series)
+    underway = task.ship != "paper"
+    hist = TickHistory(n_ticks, b, task.keep_series, ship=underway)
     pad_c = world.contact.pad_center_ne_m
+    deck = ShipDeck(profile, b) if underway else None
     t_prev: float | None = None
     k = 0
     ctrl_s = 0.0
@@ -90,7 +115,11 @@ def run_batch(task: BatchTask, progress: Callable[[float], None] | None = None) 
     for k in range(n_ticks):
         t = world.time_s
         mv, md = world.measured_vehicle(), world.measured_deck()
-        meas = Measurement(mv.pos_ned_m, mv.vel_ned_m_s, mv.q_ned_to_frd, md.pad_pos_ned_m, md.pad_vel_ned_m_s)
+        if deck is None:
+            meas = Measurement(mv.pos_ned_m, mv.vel_ned_m_s, mv.q_ned_to_frd, md.pad_pos_ned_m, md.pad_vel_ned_m_s)
+        else:  # the deck's attitude and (per the profile) the pad's acceleration, as the daemon's deck source
+            meas = Measurement(mv.pos_ned_m, mv.vel_ned_m_s, mv.q_ned_to_frd, md.pad_pos_ned_m, md.pad_vel_ned_m_s,
+                               md.q_ned_to_deck, deck.pad_accel(t, md))
         if t_prev is None:
             seq.start(t, meas)
             dt = 0.0
@@ -106,14 +135,21 @@ def run_batch(task: BatchTask, progress: Callable[[float], None] | None = None) 
         seq.proc.update_deck_mean(t, meas.pad_pos_ned_m, seq.deck_ok)  # after the command, as the daemon
         seq.proc.accumulate(t, dt, cm, cmd, live)
         # the truth at this tick (the metrics' input)
-        hist.record(k, t, seq.codes, world.truth(), world.deck_truth(), ref, cmd, pad_c)
+        tr, dk = world.truth(), world.deck_truth()
+        if deck is None:
+            hist.record(k, t, seq.codes, tr, dk, ref, cmd, pad_c)
+            limits = None
+        else:  # against the moving pad
+            hist.record(k, t, seq.codes, tr, dk, ref, cmd, dk.pad_pos_ned_m[:, 0:2])
+            hist.record_ship(k, tr, dk, ref, profile.pad_above_deck_m)
+            limits = deck.limits(t, md.q_ned_to_deck)
         # the state machine, then the autopilot applies this tick's setpoint (lockstep)
-        seq.evaluate(t, meas, world.landed)
+        seq.evaluate(t, meas, world.landed, limits)
         due = seq.disarm_due(t)
         if due.any():
             seq.armed &= ~due
             world.set_armed(seq.armed)
-            seq.evaluate(t, meas, world.landed)
+            seq.evaluate(t, meas, world.landed, limits)
         seq_s += time.perf_counter() - c1
         ctrl_s += c1 - c0
         if k == n_ticks - 1 or (not task.full_horizon and seq.finished):
@@ -127,6 +163,7 @@ def run_batch(task: BatchTask, progress: Callable[[float], None] | None = None) 
     contacts = ContactSummary.from_events(events, b)
     met = compute_metrics(series, contacts, Bounds.from_gains(gains, profile.attraction_sigma),
                           final_phase=[ph.value for ph in seq.phase], wave_offs=seq.wave_offs)
+    ship_cols = _ship_columns(task, profile, series, hist.ship_series(n), contacts, seq) if underway else None
     wall = time.perf_counter() - wall0
     rows = []
     for i in range(b):
@@ -144,6 +181,8 @@ def run_batch(task: BatchTask, progress: Callable[[float], None] | None = None) 
         for key in METRIC_KEYS:
             v = met[key][i]
             row[key] = v.item() if hasattr(v, "item") else v
+        if ship_cols is not None:
+            row.update(ship_row_values(ship_cols, i))
         rows.append(row)
     if progress is not None:
         progress(((n - 1) % PROGRESS_TICKS) * dt_tick * b)
@@ -164,3 +203,43 @@ def _track_mean(e1_m: np.ndarray, phase: np.ndarray) -> float:
     controller's own e1 can average zero while this does not."""
     sel = phase == TRACK
     return float(np.mean(e1_m[sel])) if sel.any() else float("nan")
+
+
+class ShipDeck:
+    """What the batch adds with a ship underway (:mod:`tools.campaign.ship`): the pad's acceleration
+    the profile's deck source gives and the deck limits per member."""
+
+    def __init__(self, profile: LandingProfile, batch: int) -> None:
+        self.accel = PadAccelEstimate(profile.odometry_accel_filter_s, batch) \
+            if profile.odometry_accel_filter_s > 0.0 else None
+        self.follow_target = profile.deck_source != "odometry"
+        self.tilt = DeckTiltPeaks(batch, profile.deck_max_roll_deg, profile.deck_max_pitch_deg,
+                                  profile.deck_limit_window_s)
+
+    def pad_accel(self, t: float, md: DeckMeasurement) -> np.ndarray | None:
+        if self.accel is not None:
+            return self.accel.update(t, md.pad_vel_ned_m_s)
+        return md.pad_accel_ned_m_s2 if self.follow_target else None
+
+    def limits(self, t: float, q_ned_to_deck: np.ndarray | None) -> list[str] | None:
+        if not self.tilt.enabled or q_ned_to_deck is None:
+            return None
+        self.tilt.update(t, q_ned_to_deck)
+        return self.tilt.reasons(t)
+
+
+def _ship_columns(task: BatchTask, profile: LandingProfile, series: LandingSeries, ship: dict[str, np.ndarray],
+                  contacts: ContactSummary, seq: BatchLanding) -> dict[str, Any]:
+    """The ship campaign's per-landing columns (:data:`tools.campaign.ship.SHIP_KEYS`)."""
+    b = series.batch
+    out: dict[str, Any] = {"ship": task.ship, "ship_speed_kn": float(task.ship_speed_kn),
+                           "wave_heading": task.wave_heading, "ship_course_deg": float(task.ship_course_deg),
+                           "wave_from_deg": task.wave_from_deg}
+    out["wave_heading_deg"] = wave_heading_deg(task.wave_heading)
+    out.update(ship_metrics(series.time_s, series.phase, series.e1_m, series.lateral_error_m, ship["target_m"],
+                            ship["over_pad"], ship["deck_roll_rad"], ship["deck_pitch_rad"], contacts.time_s,
+                            profile.deck_max_roll_deg, profile.deck_max_pitch_deg))
+    out["deck_max_roll_deg"] = float(profile.deck_max_roll_deg)
+    out["deck_max_pitch_deg"] = float(profile.deck_max_pitch_deg)
+    out.update(wave_off_causes(seq.transitions, b))
+    return out

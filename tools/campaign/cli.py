@@ -15,6 +15,7 @@ from pathlib import Path
 from companion.errors import ConfigError
 from tools.campaign.results import write_outputs, write_summary_json
 from tools.campaign.runner import run_tasks
+from tools.campaign.ship import WAVE_HEADINGS
 from tools.campaign.spec import ESTIMATOR_ERROR_CHOICES, MAX_WORKERS, PROG, CampaignSpec
 
 REPORT_COLUMNS = ("sea_state", "persona", "controller", "gain_file", "integral", "hover_thrust_error", "landings",
@@ -22,6 +23,11 @@ REPORT_COLUMNS = ("sea_state", "persona", "controller", "gain_file", "integral",
                   "landings_with_wave_off", "deck_strikes", "share_inside_p_noise_mean", "thrust_saturation_share_mean",
                   "track_height_offset_median_m", "track_height_offset_max_m")
 """The summary columns printed at the end of a run."""
+SHIP_REPORT_COLUMNS = ("persona", "ship", "ship_speed_kn", "wave_heading", "landings", "success_rate",
+                       "impulse_median_n_s", "impulse_p99_n_s", "impulse_bound_n_s", "lateral_error_at_touchdown_p99_m",
+                       "lateral_error_p99_max_m", "deck_roll_at_touchdown_max_deg", "deck_pitch_at_touchdown_max_deg",
+                       "touchdowns_over_deck_limits", "wave_offs_deck_limits", "wave_offs_ellipsoid", "wave_offs_no_contact")
+"""With a ship underway: the columns of the table per ship cell over the sea states (``ship_summary.csv``)."""
 
 
 def _csv_list(text: str) -> list[str]:
@@ -63,6 +69,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="landing profile (default: the paper's; e.g. relative_estimator: true, touchdown_rule: predicted)")
     p.add_argument("--integral", default="on", metavar="on[,off]",
                    help="fly schema-2 gain files with (on) and/or without (off) their integrator, same seeds")
+    g = p.add_argument_group("the ship underway (issue 13; default: the paper's heave-only deck at rest)")
+    g.add_argument("--ships", default="paper", metavar="P[,P...]",
+                   help="comma list of ship presets (sitl_bridge.ship: paper, frigate, patrol, workboat, barge)")
+    g.add_argument("--ship-speeds-kn", default="0", metavar="U[,U...]", help="comma list of ship speeds, 0-15 kn")
+    g.add_argument("--wave-headings", default="head", metavar="H[,H...]",
+                   help=f"comma list of where the waves come from relative to the ship's course: "
+                        f"{', '.join(WAVE_HEADINGS)}, or degrees off the bow (starboard positive)")
+    g.add_argument("--ship-course-deg", type=float, default=0.0, help="the ship's heading at t = 0 (compass, deg)")
+    g.add_argument("--ship-turn-rate-deg-s", type=float, default=0.0,
+                   help="the ship's rate of turn (deg/s, clockwise positive; 0: straight)")
     return p
 
 
@@ -86,6 +102,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{PROG}: error: --hover-thrust-error {a.hover_thrust_error!r}: expected comma-separated fractions",
               file=sys.stderr)
         return 2
+    spec.ships = _csv_list(a.ships)
+    spec.wave_headings = _csv_list(a.wave_headings)
+    spec.ship_course_deg, spec.ship_turn_rate_deg_s = a.ship_course_deg, a.ship_turn_rate_deg_s
+    try:
+        spec.ship_speeds_kn = [float(x) for x in _csv_list(a.ship_speeds_kn)]
+    except ValueError:
+        print(f"{PROG}: error: --ship-speeds-kn {a.ship_speeds_kn!r}: expected comma-separated speeds in kn",
+              file=sys.stderr)
+        return 2
     try:
         tasks = spec.tasks()
     except (ConfigError, OSError, ValueError) as exc:
@@ -105,9 +130,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     write_summary_json(doc, out)
     n_land = sum(len(r["rows"]) for r in results)
     print(f"{n_land} landings in {wall:.1f} s ({n_land / wall:.2f} landings/s) -> {out}")
-    cols = REPORT_COLUMNS
+    cols, table = (SHIP_REPORT_COLUMNS, doc["ship_summary"]) if doc.get("ship_summary") else (REPORT_COLUMNS, doc["summary"])
     print("  ".join(cols))
-    for s in doc["summary"]:
+    for s in table:
         print("  ".join(f"{s[c]:.4g}" if isinstance(s[c], float) else str(s[c]) for c in cols))
     all_ok = all(s["success_rate"] >= 1.0 for s in doc["summary"])
     return 0 if all_ok else 1

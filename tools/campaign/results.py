@@ -1,5 +1,6 @@
-"""A campaign's files: ``landings.csv`` (one row per landing), ``summary.csv`` / ``summary.json``
-(per sea state, persona, controller and gain file, and the workers' time) and the plots."""
+"""A campaign's files: ``landings.csv`` (one row per landing; a ship campaign adds the columns of
+:data:`tools.campaign.ship.SHIP_KEYS`), ``summary.csv`` / ``summary.json`` (per sea state, persona,
+controller and gain file, and ship cell, and the workers' time) and the plots."""
 
 from __future__ import annotations
 
@@ -11,7 +12,8 @@ from pathlib import Path
 from typing import Any
 
 from tools.campaign.plots import plot_campaign
-from tools.campaign.summary import summarize
+from tools.campaign.ship import SHIP_KEYS
+from tools.campaign.summary import ship_table, summarize
 from tools.landing_metrics import METRIC_KEYS
 
 CSV_COLUMNS: tuple[str, ...] = (
@@ -19,8 +21,17 @@ CSV_COLUMNS: tuple[str, ...] = (
     "gain_file", "deck", *METRIC_KEYS, "attempts", "sim_time_s", "track_mean_e1_m",
     "integral", "hover_thrust_error", "hover_thrust_param", "hover_thrust_true",
 )
-TEXT_COLUMNS = ("sea_state", "persona", "controller", "gain_file", "deck", "final_phase", "integral")
+TEXT_COLUMNS = ("sea_state", "persona", "controller", "gain_file", "deck", "final_phase", "integral", "ship",
+                "wave_heading")
 """Columns :func:`read_csv` keeps as text."""
+
+
+def csv_columns(rows: Sequence[dict[str, Any]]) -> tuple[str, ...]:
+    """:data:`CSV_COLUMNS`, and after them :data:`tools.campaign.ship.SHIP_KEYS` when a row flew
+    a ship underway (the paper's deck keeps the file as it was)."""
+    if any("ship" in r for r in rows):
+        return (*CSV_COLUMNS, *SHIP_KEYS)
+    return CSV_COLUMNS
 
 
 def _fmt_csv(v: Any) -> str:
@@ -71,15 +82,20 @@ def write_summary_json(doc: dict[str, Any], out_dir: Path) -> None:
 def write_outputs(results: Sequence[dict[str, Any]], out_dir: Path, plots: bool = True) -> dict[str, Any]:
     """The files of :func:`tools.campaign.runner.run_tasks`'s results; returns summary.json's content."""
     rows = [r for res in results for r in res["rows"]]
-    write_csv(rows, out_dir / "landings.csv")
+    write_csv(rows, out_dir / "landings.csv", csv_columns(rows))
     summ = summarize(rows)
     if summ:
         write_csv(summ, out_dir / "summary.csv", list(summ[0].keys()))
+    ships = ship_table(rows)
+    if ships:  # per ship cell over the sea states
+        write_csv(ships, out_dir / "ship_summary.csv", list(ships[0].keys()))
     stats = {"wall_s": sum(r["stats"]["wall_s"] for r in results),
              "controller_s": sum(r["stats"]["controller_s"] for r in results),
              "sequencer_s": sum(r["stats"]["sequencer_s"] for r in results),
              "simulated_landing_s": sum(r["stats"]["simulated_s"] * r["stats"]["batch"] for r in results)}
-    doc = {"summary": summ, "worker_stats": stats}
+    doc: dict[str, Any] = {"summary": summ, "worker_stats": stats}
+    if ships:
+        doc["ship_summary"] = ships
     write_summary_json(doc, out_dir)
     if plots:
         plot_campaign(rows, out_dir)

@@ -10,6 +10,9 @@ the deck data always fresh.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
 
 from companion.control.law import LandingController, Measurement
@@ -67,17 +70,20 @@ class BatchLanding:
         for i in range(self.b):
             self._enter(i, Phase.CLIMB, "start (in-process: link, stream and engage skipped)", t, meas)
 
-    def evaluate(self, t: float, meas: Measurement, landed: np.ndarray) -> None:
-        """The state machine for every member not yet terminal (bounded chain of transitions)."""
+    def evaluate(self, t: float, meas: Measurement, landed: np.ndarray,
+                 deck_over_limits: Sequence[str] | None = None) -> None:
+        """The state machine for every member not yet terminal (bounded chain of transitions);
+        ``deck_over_limits`` (B reasons, "" within them): the deck limits' input (None: none)."""
         p = self.p
         for i in range(self.b):
             ph = self.proc.phase[i]
             if ph.terminal:
                 continue
+            extra: dict[str, Any] = {"deck_over_limits": deck_over_limits[i]} if deck_over_limits is not None else {}
             for _ in range(3):
                 inp = Inputs(phase_time_s=t - self.phase_t0[i], deck_age_s=0.0, streamed_s=p.stream_before_engage_s,
                              engaged=True, armed=bool(self.armed[i]), landed=bool(landed[i]),
-                             **self.proc.inputs(i, t))
+                             **self.proc.inputs(i, t), **extra)
                 nxt, reason = transition(ph, inp, p)
                 if nxt is ph:
                     break

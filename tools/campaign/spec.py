@@ -1,25 +1,30 @@
 """What a campaign flies: the options' ranges, one batch's task and its seed, and
 :class:`CampaignSpec`, which validates the options and splits every cell (sea state x persona x
-controller x gain file) into batches.
+controller x gain file, and with a ship underway x preset x speed x relative wave heading) into
+batches.
 
 Seeds: batch ``j`` of a campaign with seed ``s`` on sea ``n`` flies the world seeded with
 ``SeedSequence([s, n, j])`` (:attr:`BatchTask.world_seed`); the persona and the controller are not
 part of the seed, so PX4 and ArduPilot, the invariant-ellipsoid law and the PID baseline meet the
 same seas, winds and noise. A landing is identified by (seed, sea, batch, member) and depends on
-the batch size.
+the batch size. The ship (preset, speed, wave heading) is not part of the seed either: every
+ship cell of a sea state meets the same wave components (common random numbers).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from companion.control.baseline import CONTROLLERS, tune_pid
 from companion.errors import ConfigError
 from companion.gainfile import default_gain_file_path, load_gain_file, sea_state_gain_file_path
+from tools.campaign.ship import wave_heading_deg
 
 PROG = "campaign"
 MAX_WORKERS = 2
@@ -64,6 +69,33 @@ class BatchTask:
     integral: str = "on"
     """``on``: the gain file's law; ``off``: a schema-2 file flown without its integrator (the
     same ``K_1``, ``K_2``: the paper's law), for the side-by-side comparison on the same seeds."""
+    ship: str = "paper"
+    """The ship preset (:data:`sitl_bridge.ship.SHIP_PRESETS`); ``paper``: the heave-only deck at rest."""
+    ship_speed_kn: float = 0.0
+    wave_heading: str = "head"
+    """Where the waves come from relative to the ship's course (:data:`tools.campaign.ship.WAVE_HEADINGS`)."""
+    ship_course_deg: float = 0.0
+    ship_turn_rate_deg_s: float = 0.0
+
+    @property
+    def wave_from_deg(self) -> float:
+        """The world's ``wave_from_deg``: the course plus the relative wave heading."""
+        return (float(self.ship_course_deg) + wave_heading_deg(self.wave_heading)) % 360.0
+
+    def ship_fields(self) -> dict[str, Any]:
+        """The ship's :class:`sitl_bridge.world.WorldConfig` fields (none for ``paper``: the paper's
+        path), the vehicles' start moving with the ship's mean velocity (hovering over it)."""
+        if self.ship == "paper":
+            return {}
+        from companion.constants import KNOT_M_S
+
+        u = float(self.ship_speed_kn) * KNOT_M_S
+        c = math.radians(float(self.ship_course_deg))
+        return {"ship": self.ship, "ship_speed_kn": float(self.ship_speed_kn),
+                "ship_course_deg": float(self.ship_course_deg),
+                "ship_turn_rate_deg_s": float(self.ship_turn_rate_deg_s), "wave_from_deg": self.wave_from_deg,
+                # the vehicles hover with the ship (the batch starts them under the companion's control)
+                "initial_vel_ned_m_s": (u * math.cos(c), u * math.sin(c), 0.0)}
 
     @property
     def world_seed(self) -> int:
@@ -104,6 +136,11 @@ class CampaignSpec:
     hover_thrust_errors: Sequence[float] = (0.0,)
     profile: str | None = None
     integral: Sequence[str] = ("on",)
+    ships: Sequence[str] = ("paper",)
+    ship_speeds_kn: Sequence[float] = (0.0,)
+    wave_headings: Sequence[str] = ("head",)
+    ship_course_deg: float = 0.0
+    ship_turn_rate_deg_s: float = 0.0
 
     def validate(self) -> None:
         """Every option in range and every gain file loadable, else :class:`CampaignError` (or the
@@ -136,6 +173,7 @@ class CampaignSpec:
         for i in self.integral:
             if i not in INTEGRAL_CHOICES:
                 raise CampaignError(f"--integral {i!r}: expected on or off")
+        self._validate_ship()
         for gspec in self.gain_files:
             for s in self.seas:
                 path = resolve_gain_file(gspec, s)
@@ -145,8 +183,47 @@ class CampaignSpec:
 
             load_profile(self.profile)  # likewise
 
+    def _validate_ship(self) -> None:
+        from sitl_bridge.ship import MAX_SHIP_SPEED_KN, SHIP_PRESETS
+
+        for sh in self.ships:
+            if sh not in SHIP_PRESETS:
+                raise CampaignError(f"--ships {sh!r}: expected presets of {', '.join(SHIP_PRESETS)}")
+        for v in self.ship_speeds_kn:
+            if not (isinstance(v, (int, float)) and 0.0 <= float(v) <= MAX_SHIP_SPEED_KN):
+                raise CampaignError(f"--ship-speeds-kn {v!r}: expected speeds in 0..{MAX_SHIP_SPEED_KN:g} kn")
+        for h in self.wave_headings:
+            try:
+                wave_heading_deg(h)
+            except ValueError as exc:
+                raise CampaignError(f"--wave-headings: {exc}") from None
+        if not (math.isfinite(float(self.ship_course_deg)) and -360.0 <= float(self.ship_course_deg) <= 360.0):
+            raise CampaignError(f"--ship-course-deg {self.ship_course_deg!r}: expected a heading in -360..360 deg")
+        if not abs(float(self.ship_turn_rate_deg_s)) <= 10.0:
+            raise CampaignError(f"--ship-turn-rate-deg-s {self.ship_turn_rate_deg_s!r}: expected -10..10 deg/s")
+        underway = (any(float(v) != 0.0 for v in self.ship_speeds_kn) or float(self.ship_turn_rate_deg_s) != 0.0
+                    or any(wave_heading_deg(h) != 0.0 for h in self.wave_headings))
+        if "paper" in self.ships and underway:
+            raise CampaignError("--ships paper: the paper's deck is heave-only at rest (speed 0, turn 0, head "
+                                "seas only); expected hull presets (frigate, patrol, workboat, barge) with "
+                                "--ship-speeds-kn, --wave-headings or --ship-turn-rate-deg-s")
+        if any(sh != "paper" for sh in self.ships) and self.deck != "sines":
+            raise CampaignError(f"--deck {self.deck}: expected sines with a ship preset (the stochastic deck "
+                                "is heave-only)")
+
+    def ship_cells(self) -> list[tuple[str, float, str]]:
+        """(preset, speed kn, wave heading) of every ship cell (``paper``: one, at rest)."""
+        out: list[tuple[str, float, str]] = []
+        for sh in self.ships:
+            if sh == "paper":
+                out.append(("paper", 0.0, "head"))
+                continue
+            out.extend((sh, float(v), str(h)) for v in self.ship_speeds_kn for h in self.wave_headings)
+        return out
+
     def tasks(self) -> list[BatchTask]:
-        """The batches, cell by cell (sea, gain file, persona, controller), after :meth:`validate`."""
+        """The batches, cell by cell (sea, gain file, ship, speed, wave heading, persona, controller),
+        after :meth:`validate`."""
         self.validate()
         out: list[BatchTask] = []
         for s in self.seas:
@@ -155,9 +232,9 @@ class CampaignSpec:
                 if pid is None and "pid" in self.controllers:
                     g = load_gain_file(resolve_gain_file(gspec, s))
                     pid = tune_pid(float(g.u_max_m_s2)).as_dict()
-                cells = [(p, c, h, i) for p in self.personas for c in self.controllers
-                         for h in self.hover_thrust_errors for i in self.integral]
-                for p, c, h, integ in cells:
+                cells = [(sc, p, c, h, i) for sc in self.ship_cells() for p in self.personas
+                         for c in self.controllers for h in self.hover_thrust_errors for i in self.integral]
+                for (ship, speed, heading), p, c, h, integ in cells:
                     first = 0
                     j = 0
                     while first < self.n:
@@ -168,7 +245,11 @@ class CampaignSpec:
                                              deck=self.deck, wind_kt=self.wind_kt,
                                              pid=pid if c == "pid" else None,
                                              estimator_error=self.estimator_error, profile=self.profile,
-                                             hover_thrust_error=float(h), integral=integ))
+                                             hover_thrust_error=float(h), integral=integ, ship=ship,
+                                             ship_speed_kn=speed, wave_heading=heading,
+                                             ship_course_deg=float(self.ship_course_deg) if ship != "paper" else 0.0,
+                                             ship_turn_rate_deg_s=float(self.ship_turn_rate_deg_s)
+                                             if ship != "paper" else 0.0))
                         first += bsz
                         j += 1
         return out

@@ -1,0 +1,114 @@
+# profile_beyond_pad.yaml: profile_beyond.yaml below with the pad sensor on (issue 14 item 2, its last
+# section): fly it with `ship-landing --pad-sensor --profile companion/data/profile_beyond_pad.yaml`.
+#
+# The landing profile beyond the paper (issue 14): the paper's profile (profile_paper.yaml) with
+# the relative-state Kalman estimator and the predicted touchdown rule on. Fly it with its own
+# gain file, gains/files/ssN_beyond.yaml (certified with this estimator; the companion refuses a
+# file whose certificate does not cover the loop with the filter inside, docs/control.md section 7);
+# `companion --profile companion/data/profile_beyond.yaml --gains gains/files/ss6_beyond.yaml`.
+# The paper's reproduction stays profile_paper.yaml (docs/reproduction.md).
+# Heights are above the deck's heave surface d_s, as the paper's H (e1 = h - d_s - H);
+# the ship reports the pad, d_s = pad height - pad_above_deck_m.
+
+# --- eq. 33 (paper: H0 = 10, Hf = 1, t0 = 50, dt = 30) ---
+hover_height_m: 10.0
+final_height_m: 1.0
+track_duration_s: 50.0          # t0, counted from the start of tracking
+descent_duration_s: 30.0        # Delta t
+pad_above_deck_m: 1.0           # "the landing pad ... is at 1 m above the sea level"
+
+# --- control and telemetry ---
+control_rate_hz: 50.0           # one tick per LOCAL_POSITION_NED
+status_rate_hz: 5.0             # EXTENDED_SYS_STATE (landed state)
+max_tick_dt_s: 0.1              # longest step integrated by the controller's states
+
+# --- lateral law: the paper's planar gains (Section IV.B) ---
+lateral_k1: [1.0, 1.0]
+lateral_k2: [1.0, 1.0]
+lateral_k3: [3.0, 3.0, 3.0]
+lateral_k4: [3.0, 3.0, 3.0]
+lateral_adaptation_1_s2: 1.0    # chosen: wind-estimate gain; closed-loop poles -0.43, -0.78 +- 1.30i (docs/control.md)
+lateral_force_filter_s: 0.15     # chosen: tau = alpha2 / LPF(u + g) decouples the lean from the heave (docs/control.md)
+lateral_transfer_speed_m_s: 0.5 # chosen: the (1, 1) m offset is removed along a smooth path, ~4 s
+transfer_settle_s: 2.0          # chosen: tracking lasts at least the transfer's remaining time + 2 s (no descent beside the pad)
+max_tilt_deg: 35.0              # as the vehicle file: margin over the 15 deg wind lean
+
+# --- thrust ---
+hover_thrust_fallback: 0.0      # 0: 1 / thrust_to_weight of the vehicle file, if MPC_THR_HOVER / MOT_THST_HOVER cannot be read
+
+# --- phases ---
+stream_before_engage_s: 1.0     # PX4 refuses OFFBOARD without a prior setpoint stream (>= 2 Hz)
+engage_timeout_s: 3.0
+max_engage_attempts: 3
+setup_timeout_s: 30.0
+climb_speed_m_s: 1.0
+climb_min_duration_s: 2.0
+climb_tolerance_m: 0.5
+climb_timeout_s: 10.0
+safe_height_m: 10.0             # wave-off back to H0
+deck_mean_time_constant_s: 20.0 # mean deck height for flight on the vehicle's own state
+retry_track_duration_s: 20.0
+max_retries: 2
+descent_timeout_s: 15.0
+
+# --- wave-off ---
+deck_timeout_s: 0.5
+attitude_timeout_s: 0.2
+invalid_input_timeout_s: 0.2
+wave_off_v_margin: 1.0          # V > 2 (the measured e carries the noise n = E w_n as well)
+wave_off_persist_s: 0.3
+attraction_sigma: 1.05          # eq. 28, "sigma = 1.05"
+
+# --- touchdown ---
+touchdown_height_m: 0.25        # contact zone: landing gear 0.15 m (0.20 m at the lowest foot of a 15 deg lean) + noise
+touchdown_force_m_s2: 2.5       # contact: the pad pushes with > 0.25 g (hover-thrust error and ground effect stay below)
+touchdown_confirm_s: 0.1
+touchdown_filter_s: 0.1         # low-pass of the contact observer and of the height above the pad (deck noise sigma 0.047 m)
+final_sink_height_m: 0.25       # below pad + 0.25 m eq. 33 (0.07 m/s there, stopping at Hf) gives way to a steady sink
+final_sink_rate_m_s: 0.15
+final_sink_accel_m_s2: 0.5
+touchdown_idle_s: 0.5
+disarm_timeout_s: 5.0
+
+# --- link ---
+heartbeat_timeout_s: 3.0
+command_timeout_s: 0.5
+command_retries: 3
+vehicle_system_id: 1
+ship_system_id: 2
+
+# --- faults and health (docs/safety.md) ---
+autopilot_setpoint_timeout_s: 0.5  # set at setup: PX4 COM_OF_LOSS_T (default 1 s), ArduPilot GUID_TIMEOUT (default 3 s); 25 missed setpoints
+offboard_loss_action: return    # set at setup: PX4 COM_OBL_RC_ACT=3, COM_FAIL_ACT_T=0, RTL_CONE_ANG=0, RTL_LAND_DELAY=-1 (climb clear, never land blind); leave: the autopilot's own
+on_link_loss: resume            # after an autopilot-link outage: resume (re-engage, climb, track, land) or hold
+link_gap_s: 0.5                 # a telemetry gap this long is an outage (10 % loss never makes one: 25 frames in a row)
+link_settle_s: 1.5              # link back: wait this long without commanding (> PX4 COM_OF_LOSS_T = 1 s) before resuming
+link_recovery_timeout_s: 60.0   # LINK_LOST this long (wall) without a usable link: FAILED
+health_period_s: 5.0            # NAMED_VALUE_INT rx_bad and run.json counters
+rx_budget_ms: 5.0               # input read per loop iteration at most (a flood cannot stall the ticks)
+
+# --- beyond the paper (docs/control.md): off here, so that this profile reproduces the paper ---
+relative_estimator: true        # true: the laws fly on steady-state Kalman estimates (companion/control/estimator.py)
+estimator_vertical: [0.02, 0.02, 3.4e-3, 0.05, 8.0e-4, 0.01]  # sigmas (m, m/s); intensities of p, v, velocity bias, disturbance
+estimator_lateral: [0.047, 0.047, 8.0e-3, 0.2, 5.0e-5, 0.01]
+estimator_deck: [0.047, 0.047, 1.0]   # pad height / rate sigma (E / 3), heave jerk intensity; certifies ssN_beyond / ssN_integral; [0.047, 0.3, 100] also the schema-1 files, at ~1.6x the impulse
+estimator_reset_m: 0.5
+touchdown_rule: predicted            # predicted: hold above the pad, commit a slow sink at the predicted calmest moment
+touchdown_sink_rate_m_s: 0.03
+touchdown_max_wait_s: 8.0
+touchdown_window_s: 2.0
+touchdown_tolerance_m_s: 0.005
+touchdown_max_closing_m_s: 0.12
+touchdown_contact_spread_s: 0.0
+touchdown_press_after_s: 1.0
+touchdown_press_margin_m: 0.0    # predicted: press at the estimated pad height (0.02 pressed before a low sea's contact: docs/control.md section 10)
+touchdown_touch_force_m_s2: 0.6  # predicted: press as soon as the detector's push shows the touch (before contact it stayed under 0.3 at sea state 3)
+deck_predictor: [0.2, 8, 40.0]  # sample (s), AR order, history (s)
+
+# --- the pad sensor (companion/pad_sensor.py, docs/control.md "The pad sensor"): a downward camera's LANDING_TARGET ---
+pad_sensor: true                      # fuse it (companion --pad-sensor udpin:127.0.0.1:14590; ship-landing --pad-sensor)
+pad_sensor_noise: [0.002, 0.005, 0.005]   # the camera: angle sigma (rad), range sigma a + b * distance (m, -)
+pad_sensor_extra_sigma_m: [0.02, 0.05]    # the rest of the fix's pseudo-measurement: filtered position, deck data (m)
+pad_sensor_bias_psd_m2_s: [8.3e-3, 3.4e-3]  # the autopilot's position error as a random walk: 2 sigma^2 / tau (m^2/s)
+pad_sensor_gate_sigma: 5.0
+pad_sensor_max_age_s: 0.5
