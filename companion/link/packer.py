@@ -6,6 +6,17 @@ import struct
 from typing import Any
 
 
+def _frame(header: struct.Struct, x25: Any, crc_extra: bytes, msgid: int, mav: Any, payload: bytes) -> bytes:
+    """A MAVLink 2 frame (unsigned) around ``payload``: trailing zeros trimmed, the header from
+    ``mav``'s sequence and ids, the X.25 CRC with CRC_EXTRA; both packers' last step."""
+    payload = payload.rstrip(b"\x00") or payload[:1]
+    head = header.pack(0xFD, len(payload), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
+                       msgid & 0xFFFF, msgid >> 16)
+    body = head + payload
+    crc = x25(body[1:])
+    crc.accumulate(crc_extra)
+    return body + struct.pack("<H", crc.crc)
+
 class SetpointPacker:
     """SET_ATTITUDE_TARGET packed straight into a MAVLink 2 frame (the tick's critical path).
 
@@ -28,13 +39,7 @@ class SetpointPacker:
              q: list[float], rates: list[float], thrust: float) -> bytes:
         payload = self._payload.pack(time_boot_ms, q[0], q[1], q[2], q[3], rates[0], rates[1], rates[2], thrust,
                                      target_system, target_component, type_mask)
-        payload = payload.rstrip(b"\x00") or payload[:1]
-        head = self._header.pack(0xFD, len(payload), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
-                                 self._msgid & 0xFFFF, self._msgid >> 16)
-        body = head + payload
-        crc = self._x25(body[1:])
-        crc.accumulate(self._crc_extra)
-        return body + struct.pack("<H", crc.crc)
+        return _frame(self._header, self._x25, self._crc_extra, self._msgid, mav, payload)
 
 
 class FramePacker:
@@ -61,10 +66,4 @@ class FramePacker:
     def pack(self, mav: Any, *fields: Any) -> bytes:
         """The frame of the message with ``fields`` in declaration order (the ``*_encode`` order)."""
         payload = self._payload.pack(*[fields[i] for i in self._wire])
-        payload = payload.rstrip(b"\x00") or payload[:1]
-        head = self._header.pack(0xFD, len(payload), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
-                                 self._msgid & 0xFFFF, self._msgid >> 16)
-        body = head + payload
-        crc = self._x25(body[1:])
-        crc.accumulate(self._crc_extra)
-        return body + struct.pack("<H", crc.crc)
+        return _frame(self._header, self._x25, self._crc_extra, self._msgid, mav, payload)

@@ -41,3 +41,17 @@ def kill(proc: subprocess.Popen | None) -> None:
     except subprocess.TimeoutExpired:
         proc.kill()
         proc.wait(timeout=10)
+
+
+def short_profile(tmp: Path) -> Path:
+    """The paper's profile with 20 s of tracking instead of 50 (t0 of eq. 33): the same phases and
+    checks in some 50 s of simulated flight instead of 80 (for the tests about a link)."""
+    from companion.profile import PAPER_PROFILE_PATH
+
+    lines = [("track_duration_s: 20.0" if ln.startswith("track_duration_s:") else ln)
+             for ln in PAPER_PROFILE_PATH.read_text().splitlines()]
+    assert "track_duration_s: 20.0" in lines
+    tmp.mkdir(parents=True, exist_ok=True)
+    path = tmp / "profile_short.yaml"
+    path.write_text("\n".join(lines) + "\n")
+    return path

@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # --import-mode=importlib: helpers beside us
-from procs import free_udp_port, kill  # noqa: E402
+from procs import free_udp_port, kill, short_profile  # noqa: E402
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
@@ -30,18 +30,6 @@ STATION = HERE / "gcs_station.py"
 STATUSTEXT_LEN = 50
 
 
-def _short_profile(tmp: Path) -> Path:
-    """The paper's profile with 20 s of tracking instead of 50 (t0 of eq. 33): the same phases and
-    checks in some 50 s of simulated flight instead of 80 (this test is about the link)."""
-    from companion.profile import PAPER_PROFILE_PATH
-
-    lines = [("track_duration_s: 20.0" if ln.startswith("track_duration_s:") else ln)
-             for ln in PAPER_PROFILE_PATH.read_text().splitlines()]
-    assert "track_duration_s: 20.0" in lines
-    tmp.mkdir(parents=True, exist_ok=True)
-    path = tmp / "profile_short.yaml"
-    path.write_text("\n".join(lines) + "\n")
-    return path
 
 
 def _landing_with_gcs(tmp_path: Path, persona: str) -> tuple[dict, dict, subprocess.CompletedProcess[str]]:
@@ -54,7 +42,7 @@ def _landing_with_gcs(tmp_path: Path, persona: str) -> tuple[dict, dict, subproc
         r = subprocess.run([sys.executable, "-m", "tools.ship_landing", "--autopilot-type", persona,
                             "--seed", "7", "--gcs-url", f"udpout:127.0.0.1:{port}",
                             "--out", str(tmp_path / "run"), "--no-plots", "--timeout", "300",
-                            "--profile", str(_short_profile(tmp_path))],
+                            "--profile", str(short_profile(tmp_path))],
                            cwd=ROOT, capture_output=True, text=True, timeout=420)
     finally:
         kill(station)  # SIGTERM: the station writes what it received and exits

@@ -18,23 +18,12 @@ from pathlib import Path
 
 import pytest
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # --import-mode=importlib: helpers beside us
+from procs import short_profile  # noqa: E402
+
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def _short_profile(tmp: Path) -> Path:
-    """The paper's profile with 20 s of tracking instead of 50 (t0 of eq. 33): the same phases and
-    checks in some 50 s of simulated flight instead of 80 (this test is about the link)."""
-    from companion.profile import PAPER_PROFILE_PATH
-
-    lines = [("track_duration_s: 20.0" if ln.startswith("track_duration_s:") else ln)
-             for ln in PAPER_PROFILE_PATH.read_text().splitlines()]
-    assert "track_duration_s: 20.0" in lines
-    tmp.mkdir(parents=True, exist_ok=True)
-    path = tmp / "profile_short.yaml"
-    path.write_text("\n".join(lines) + "\n")
-    return path
 
 
 @pytest.mark.parametrize("persona", ["px4", "ardupilot"])
@@ -43,7 +32,7 @@ def test_seeded_landing_over_a_pty_at_921600_baud(tmp_path, persona):
     out = tmp_path / persona
     r = subprocess.run([sys.executable, "-m", "tools.ship_landing", "--link", "pty", "--autopilot-type", persona,
                         "--seed", "3", "--out", str(out), "--no-plots", "--json", "--timeout", "300",
-                        "--profile", str(_short_profile(tmp_path))],
+                        "--profile", str(short_profile(tmp_path))],
                        cwd=ROOT, capture_output=True, text=True, timeout=360)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-4000:]
     doc = json.loads((out / "metrics.json").read_text())
@@ -67,7 +56,7 @@ def test_seeded_landing_over_tcp(tmp_path):
     """``--link tcp``: the companion listens (pymavlink's ``tcpin:``), sitl-bridge connects."""
     out = tmp_path / "tcp"
     r = subprocess.run([sys.executable, "-m", "tools.ship_landing", "--link", "tcp", "--seed", "3", "--out",
-                        str(out), "--no-plots", "--json", "--timeout", "300", "--profile", str(_short_profile(tmp_path))],
+                        str(out), "--no-plots", "--json", "--timeout", "300", "--profile", str(short_profile(tmp_path))],
                        cwd=ROOT, capture_output=True, text=True, timeout=360)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-4000:]
     doc = json.loads((out / "metrics.json").read_text())
