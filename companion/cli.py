@@ -131,48 +131,6 @@ def _check_url(url: str, option: str) -> str:
     raise ConfigError(f"{option} {url!r}: expected udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or a serial device")
 
 
-def _is_loopback(host: str) -> bool:
-    import ipaddress
-
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
-
-
-def bind_outbound(url: str, conn: Any) -> None:
-    """Bind a ``udpout:`` socket before it sends (no socket of the companion on every interface):
-    to 127.0.0.1 for a loopback destination, else to the local address that routes to it. Warn
-    for a ``udpin:`` on every interface (the user asked for it)."""
-    import socket as _socket
-
-    scheme, _, rest = url.partition(":")
-    host, _, port = rest.rpartition(":")
-    sock = getattr(conn, "port", None)
-    if not isinstance(sock, _socket.socket):
-        return
-    if scheme in ("udpin", "udp", "tcpin"):
-        if host in ("0.0.0.0", "", "::"):
-            logging.getLogger(__name__).warning("%s listens on every network interface (as asked)", url)
-        return
-    if scheme not in ("udpout", "udpbcast") or sock.type != _socket.SOCK_DGRAM:
-        return
-    try:
-        if sock.getsockname()[1] != 0:
-            return  # already bound
-        if _is_loopback(host):
-            src = "127.0.0.1"
-        else:
-            with _socket.socket(_socket.AF_INET, _socket.SOCK_DGRAM) as probe:
-                probe.connect((host, int(port)))  # no packet: the kernel picks the route's address
-                src = probe.getsockname()[0]
-        sock.bind((src, 0))
-    except OSError as exc:
-        logging.getLogger(__name__).warning("%s: cannot bind the local end (%s): the kernel binds it at the first send", url, exc)
-
-
 def _setup_logging(verbose: int, log_dir: Path | None) -> None:
     root = logging.getLogger()
     root.setLevel(logging.DEBUG)
@@ -264,12 +222,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.mode == "service" and not getattr(args, "check", False):  # --check wins: a one-off action
         from companion.service_cli import run_service
 
-        return run_service(args, loaded, bind_outbound)
+        return run_service(args, loaded)
 
     from companion.daemon import Daemon, DaemonConfig, ExitCode
-    from companion.link import CompanionLink, LinkConfig, Transport
+    from companion.link_open import open_link
     from companion.logs import RunLogs
-    from companion.mav import MAV_COMP_ID_ONBOARD_COMPUTER, connect
 
     log_dir: Path | None = None
     if not args.no_log:
@@ -281,30 +238,14 @@ def main(argv: list[str] | None = None) -> int:
             return 2
     _setup_logging(args.verbose, log_dir)
     profile = loaded["profile"]
-    sysid = profile.vehicle_system_id
     logs = RunLogs(log_dir).open()
     try:
-        ap_conn = connect(args.autopilot, sysid, MAV_COMP_ID_ONBOARD_COMPUTER)
-        ship_conn = connect(args.ship, sysid, MAV_COMP_ID_ONBOARD_COMPUTER) if args.ship else None
+        link = open_link(args, loaded, tlog=logs.tlog)
     except LinkError as exc:
         logs.close()
         sys.stderr.write(f"companion: error: {exc}\n")
         return int(ExitCode.LINK)
-    for url, conn in ((args.autopilot, ap_conn), (args.ship, ship_conn)):
-        if conn is not None:
-            bind_outbound(url, conn)
-    ap = Transport(ap_conn, "autopilot", tlog=logs.tlog)
-    ship = Transport(ship_conn, "ship", tlog=logs.tlog) if ship_conn is not None else None
-    if loaded["key"] is not None:
-        # link ids: 0 the autopilot's link, 1 a separate ship link (streams are per link id)
-        for link_id, t in enumerate((ap, ship)):
-            if t is not None:
-                t.enable_signing(loaded["key"], link_id=link_id)
-    link = CompanionLink(ap, ship, LinkConfig(
-        vehicle_system_id=sysid, ship_system_id=profile.ship_system_id,
-        command_timeout_s=profile.command_timeout_s, command_retries=profile.command_retries,
-        forced_kind=loaded["kind"], deck_source=profile.deck_source,
-        odometry_accel_filter_s=profile.odometry_accel_filter_s))
+    ap, ship = link.ap, link.ship
     if args.check:  # everything short of arming, then exit (companion.check)
         from companion.check.cli import run_check_command
 

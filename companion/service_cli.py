@@ -17,7 +17,6 @@ import logging
 import math
 import signal
 import sys
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -53,15 +52,13 @@ def _setup_logging(verbose: int, handler: logging.Handler | None) -> None:
         root.addHandler(handler)
 
 
-def run_service(args: argparse.Namespace, loaded: dict[str, Any],
-                bind_outbound: Callable[[str, Any], None]) -> int:
-    """Open the links, run :class:`companion.service.LandingService` until stopped.
-    ``bind_outbound`` is :func:`companion.cli.bind_outbound` (passed in: no import back)."""
+def run_service(args: argparse.Namespace, loaded: dict[str, Any]) -> int:
+    """Open the links (:func:`companion.link_open.open_link`), run
+    :class:`companion.service.LandingService` until stopped."""
     from companion.daemon import DaemonConfig, ExitCode
     from companion.errors import LinkError
-    from companion.link import CompanionLink, LinkConfig, Transport
+    from companion.link_open import open_link
     from companion.logs import SortieLogs
-    from companion.mav import MAV_COMP_ID_ONBOARD_COMPUTER, connect
     from companion.service import LandingService, ServiceConfig
 
     problem = _check(args)
@@ -82,27 +79,12 @@ def run_service(args: argparse.Namespace, loaded: dict[str, Any],
         handler = None
     _setup_logging(args.verbose, handler)
     profile = loaded["profile"]
-    sysid = profile.vehicle_system_id
     try:
-        ap_conn = connect(args.autopilot, sysid, MAV_COMP_ID_ONBOARD_COMPUTER)
-        ship_conn = connect(args.ship, sysid, MAV_COMP_ID_ONBOARD_COMPUTER) if args.ship else None
+        link = open_link(args, loaded)
     except LinkError as exc:
         sys.stderr.write(f"companion: error: {exc}\n")
         return int(ExitCode.LINK)
-    for url, conn in ((args.autopilot, ap_conn), (args.ship, ship_conn)):
-        if conn is not None:
-            bind_outbound(url, conn)
-    ap = Transport(ap_conn, "autopilot")
-    ship = Transport(ship_conn, "ship") if ship_conn is not None else None
-    if loaded["key"] is not None:
-        for link_id, t in enumerate((ap, ship)):
-            if t is not None:
-                t.enable_signing(loaded["key"], link_id=link_id)
-    link = CompanionLink(ap, ship, LinkConfig(
-        vehicle_system_id=sysid, ship_system_id=profile.ship_system_id,
-        command_timeout_s=profile.command_timeout_s, command_retries=profile.command_retries,
-        forced_kind=loaded["kind"], deck_source=profile.deck_source,
-        odometry_accel_filter_s=profile.odometry_accel_filter_s))
+    ap, ship = link.ap, link.ship
     identity = {"files": loaded["files"], "autopilot_url": args.autopilot, "ship_url": args.ship or args.autopilot,
                 "signing": loaded["key"] is not None, "version": __version__, "altitude_law": args.controller,
                 "mode": "service", "deck_source": profile.deck_source}

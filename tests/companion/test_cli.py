@@ -121,7 +121,8 @@ def test_every_socket_binds_to_loopback_unless_told_otherwise(caplog):
     """Issue 8, item 6: the default udpin binds 127.0.0.1; a udpout socket is bound to 127.0.0.1
     before its first datagram (pymavlink alone would leave it to the kernel: every interface);
     listening on every interface takes an explicit 0.0.0.0 and is logged."""
-    from companion.cli import DEFAULT_AUTOPILOT_URL, bind_outbound, build_parser
+    from companion.cli import DEFAULT_AUTOPILOT_URL, build_parser
+    from companion.link_open import bind_outbound
     from companion.mav import connect
 
     assert build_parser().parse_args([]).autopilot == DEFAULT_AUTOPILOT_URL == "udpin:127.0.0.1:14540"
