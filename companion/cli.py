@@ -173,17 +173,14 @@ def _load(args: argparse.Namespace) -> dict[str, Any]:
     vehicle = load_vehicle(vehicle_path)
     profile = load_profile(profile_path)
     gains = load_gain_file(gains_path)
-    from companion.gain_fit import check_gain_limits
+    from companion.gain_fit import check_estimator_loop, check_gain_limits
 
-    # --check reports a gain file outside the limits as its gain-fit item instead of refusing it
-    check_gain_limits(gains, vehicle, profile.control_rate_hz,
-                      accept_outside_limits=bool(getattr(args, "accept_gains_outside_limits", False))
-                      or bool(getattr(args, "check", False)))
-    from companion.gain_fit import check_estimator_loop
-
+    # The expert's override refuses nothing; --check refuses nothing either: it reports a file
+    # outside the limits as its gain-fit item (companion.check) instead.
+    lenient = bool(getattr(args, "accept_gains_outside_limits", False)) or bool(getattr(args, "check", False))
+    check_gain_limits(gains, vehicle, profile.control_rate_hz, accept_outside_limits=lenient)
     # with the relative estimator on, the file's certificate must cover the loop with the filter inside
-    check_estimator_loop(gains, profile, accept_outside_limits=bool(getattr(args, "accept_gains_outside_limits", False))
-                         or bool(getattr(args, "check", False)))
+    check_estimator_loop(gains, profile, accept_outside_limits=lenient)
     if abs(gains.mass_kg - vehicle.mass_kg) > MASS_TOLERANCE * vehicle.mass_kg:
         raise ConfigError(f"{gains_path}: made for a {gains.mass_kg:g} kg vehicle, but {vehicle_path} says "
                           f"{vehicle.mass_kg:g} kg (expected within {MASS_TOLERANCE:.0%}: its impulse bound would not hold)")
