@@ -197,18 +197,21 @@ class GearContact:
         self._delta = np.empty((4, b))
 
     def forces_cm(self, x: Array, pad_z_ned_m: Array, pad_vel_ned_m_s: Array, force_out: Array,
-                  moment_out: Array) -> tuple[NDArray[np.bool_], Array]:
+                  moment_out: Array, rotation_ready: bool = False) -> tuple[NDArray[np.bool_], Array]:
         """Component-major :meth:`forces` for the world's hot loop (same law).
 
         ``x (17, B)`` state rows; ``pad_z_ned_m (B,)``; ``pad_vel_ned_m_s (3, B)``. Writes the
         force (3, B) N NED and the moment (3, B) N m FRD; returns (touching (B,), deepest
-        penetration over the disc (B,), -inf if none)."""
+        penetration over the disc (B,), -inf if none). ``rotation_ready``: the caller has put
+        the vehicle's rotation (body to the pad's axes, row-major (9, B)) in ``self._r9`` and
+        ``x[6:10]`` is not read (the ship's pad: ``R^T R_b``, :class:`sitl_bridge.ship_pad.ShipContact`)."""
         p = self.params
         mul, add, sub = np.multiply, np.add, np.subtract
-        q = x[6:10]
-        q.take(self._qq_idx, 0, self._qq2, "clip")
-        mul(self._qq2[:10], self._qq2[10:], out=self._qq)
-        np.matmul(self._cmat, self._qq, out=self._r9)
+        if not rotation_ready:
+            q = x[6:10]
+            q.take(self._qq_idx, 0, self._qq2, "clip")
+            mul(self._qq2[:10], self._qq2[10:], out=self._qq)
+            np.matmul(self._cmat, self._qq, out=self._r9)
         off = self._off
         np.matmul(self._gmat, self._r9, out=off.reshape(12, -1))
         r33 = self._r9.reshape(3, 3, -1)
@@ -247,7 +250,7 @@ class GearContact:
         # friction
         f = self._f
         if self.stick is not None:  # the ship's stick-slip state (sitl_bridge.ship_gear)
-            self.stick.friction_into(n, vf[0], vf[1], act, f[0], f[1])
+            self.stick.friction_into_pair(n, vf[0:2], act, f[0:2])
             return self._sum_cm(f, n, off, r33, delta, on, force_out, moment_out)
         mul(vf[0], vf[0], out=t4)
         mul(vf[1], vf[1], out=f[2])

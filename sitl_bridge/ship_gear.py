@@ -49,6 +49,7 @@ rates), the attitude relative to the deck as the matrix ``R^T R_b`` (no quaterni
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable
 from typing import Any
 
@@ -90,6 +91,7 @@ class StickSlip:
         self.dt_s = float(dt_s)
         self.s = np.zeros((2, 4, batch))
         self.slipping = np.zeros((4, batch), dtype=bool)
+        self._bufs: tuple[NDArray[Any], ...] | None = None  # friction_into_pair's work buffers
 
     def friction(self, n: Array, ux: Array, uy: Array, touching: NDArray[np.bool_]) -> tuple[Array, Array]:
         """The tangential force (F_x, F_y) (4, B) on each foot from its normal force ``n``, its
@@ -101,44 +103,50 @@ class StickSlip:
 
     def friction_into(self, n: Array, ux: Array, uy: Array, touching: NDArray[np.bool_], gx: Array,
                       gy: Array) -> None:
-        """:meth:`friction` written into ``gx``, ``gy`` (the gear's kernel buffers)."""
+        """:meth:`friction` written into ``gx``, ``gy``."""
+        g2 = np.empty((2,) + n.shape)
+        self.friction_into_pair(n, np.stack([ux, uy]), touching, g2)
+        gx[...] = g2[0]
+        gy[...] = g2[1]
+
+    def friction_into_pair(self, n: Array, u2: Array, touching: NDArray[np.bool_], g2: Array) -> None:
+        """:meth:`friction` with the tangential velocity as one (2, 4, B) array ``u2`` (x, y),
+        written into ``g2`` (2, 4, B) (the gear's kernel buffers: both components per call)."""
         mul, add = np.multiply, np.add
-        sx, sy = self.s[0], self.s[1]
-        t = mul(ux, self.dt_s)
-        add(sx, t, out=sx)
-        mul(uy, self.dt_s, out=t)
-        add(sy, t, out=sy)
-        mul(sx, touching, out=sx)  # a foot not touching has no deflection
-        mul(sy, touching, out=sy)
-        e2 = mul(sx, sx)
-        mul(sy, sy, out=t)
-        add(e2, t, out=e2)
+        s = self.s
+        b = self._bufs
+        if b is None or b[0].shape != u2.shape:
+            sh = u2.shape[1:]
+            b = self._bufs = (np.empty(u2.shape), np.empty(sh), np.empty(sh), np.empty(sh),
+                              np.empty(sh, dtype=bool), np.empty(sh, dtype=bool), np.empty(sh, dtype=bool))
+        t2, e2, tt, ratio, slip, moving, stick = b
+        mul(u2, self.dt_s, out=t2)
+        add(s, t2, out=s)
+        mul(s, touching, out=s)  # a foot not touching has no deflection
+        mul(s, s, out=t2)
+        add(t2[0], t2[1], out=e2)
         mul(e2, self.kt * self.kt, out=e2)
         lim = mul(n, np.where(self.slipping, self.mu_k, self.mu_s))
         mul(lim, lim, out=lim)
-        slip = np.greater(e2, lim)
-        mul(ux, ux, out=t)
-        add(t, uy * uy, out=t)
-        moving = np.greater(t, self.vs2)
+        np.greater(e2, lim, out=slip)
+        mul(u2, u2, out=t2)
+        add(t2[0], t2[1], out=tt)
+        np.greater(tt, self.vs2, out=moving)
         moving &= self.slipping
-        moving &= e2 > 0.0
+        np.greater(e2, 0.0, out=stick)
+        moving &= stick
         slip |= moving
         slip &= touching
-        ratio = np.ones_like(n)
+        ratio.fill(1.0)
         np.divide(mul(n, self.mu_k), np.sqrt(e2), out=ratio, where=slip)
-        mul(sx, ratio, out=sx)
-        mul(sy, ratio, out=sy)
-        stick = touching & ~slip  # sticking feet add the damping
-        mul(ux, self.ct, out=t)
-        mul(t, stick, out=t)
-        mul(sx, self.kt, out=gx)
-        add(gx, t, out=gx)
-        np.negative(gx, out=gx)
-        mul(uy, self.ct, out=t)
-        mul(t, stick, out=t)
-        mul(sy, self.kt, out=gy)
-        add(gy, t, out=gy)
-        np.negative(gy, out=gy)
+        mul(s, ratio, out=s)
+        np.logical_not(slip, out=stick)  # sticking feet add the damping
+        stick &= touching
+        mul(u2, self.ct, out=t2)
+        mul(t2, stick, out=t2)
+        mul(s, self.kt, out=g2)
+        add(g2, t2, out=g2)
+        np.negative(g2, out=g2)
         self.slipping[:] = slip
 
 
@@ -222,11 +230,11 @@ def build_one_contact(vehicle: VehicleParams, params: ContactParams, feet_frd_m:
           "    U1 = (r01 * h0 + r11 * h1 + r21 * h2) - (b2 * e0 - b0 * e2_)",
           "    U2 = (r02 * h0 + r12 * h1 + r22 * h2) - (b0 * e1 - b1 * e0)",
           # the vehicle's rotation (body FRD to NED), then relative to the deck: R^T R_b
-          "    c00 = 1 - 2 * (qy * qy + qz * qz)", "    c01 = 2 * (qx * qy - qw * qz)",
-          "    c02 = 2 * (qx * qz + qw * qy)", "    c10 = 2 * (qx * qy + qw * qz)",
-          "    c11 = 1 - 2 * (qx * qx + qz * qz)", "    c12 = 2 * (qy * qz - qw * qx)",
-          "    c20 = 2 * (qx * qz - qw * qy)", "    c21 = 2 * (qy * qz + qw * qx)",
-          "    c22 = 1 - 2 * (qx * qx + qy * qy)"]
+          "    c00 = 1.0 - 2.0 * (qy * qy + qz * qz)", "    c01 = 2.0 * (qx * qy - qw * qz)",
+          "    c02 = 2.0 * (qx * qz + qw * qy)", "    c10 = 2.0 * (qx * qy + qw * qz)",
+          "    c11 = 1.0 - 2.0 * (qx * qx + qz * qz)", "    c12 = 2.0 * (qy * qz - qw * qx)",
+          "    c20 = 2.0 * (qx * qz - qw * qy)", "    c21 = 2.0 * (qy * qz + qw * qx)",
+          "    c22 = 1.0 - 2.0 * (qx * qx + qy * qy)"]
     for i in range(3):
         for j in range(3):
             L.append(f"    R{i}{j} = r0{i} * c0{j} + r1{i} * c1{j} + r2{i} * c2{j}")
@@ -274,6 +282,9 @@ def build_one_contact(vehicle: VehicleParams, params: ContactParams, feet_frd_m:
           "            bx, by, bz, touching, pen, U2)"]
     consts["ZERO12"] = [0.0] * 12
     src = "\n".join(L) + "\n"
+    # the law's constants as literals (a constant load is cheaper than a global's; repr is exact)
+    for name in ("DT", "KT2", "KT", "CT", "MUS", "MUK", "VS2"):
+        src = re.sub(rf"\b{name}\b", repr(float(consts[name])), src)
     exec(compile(src, "<sitl_bridge.ship_gear one-vehicle contact>", "exec"), consts)  # noqa: S102
     fn: OneContact = consts["_contact"]
     return fn

@@ -66,6 +66,7 @@ class ShipWaves:
         self.wave_to_rad = float(wave_to_rad)
         self._u = np.array([math.cos(self.wave_to_rad), math.sin(self.wave_to_rad)])
         self._h_cache: NDArray[np.complex128] | None = None
+        self._one: tuple[Array, Array] | None = None  # one ship, straight: (A, C) (21, N) each
         self._ac = np.ascontiguousarray(self._a * np.cos(self._eps))  # (B, N)
         self._as = np.ascontiguousarray(self._a * np.sin(self._eps))
 
@@ -94,6 +95,12 @@ class ShipWaves:
         ``(a cos eps) @ (Hr sin phi + Hi cos phi) + (a sin eps) @ (Hr cos phi - Hi sin phi)``, two
         (B, N) x (N, 21) products per time and no sine of a (B, N) array."""
         t = np.atleast_1d(np.asarray(t_s, dtype=float))
+        if self.batch == 1 and self.track.straight:
+            return self._evaluate_one_straight(t)
+        return self._evaluate_general(t)
+
+    def _evaluate_general(self, t: Array) -> tuple[Array, Array, Array]:
+        """:meth:`evaluate` for any batch and track (the reference of the one-ship form)."""
         pos, vel, acc, psi = self.track.mean(t)
         s0, s1, s2 = pos @ self._u, vel @ self._u, acc @ self._u  # (K,)
         b, kk, n = self.batch, t.size, self._w.size
@@ -125,3 +132,31 @@ class ShipWaves:
             der[i] = res[:, :, 1].T
             dd[i] = res[:, :, 2].T
         return val.reshape(kk, -1), der.reshape(kk, -1), dd.reshape(kk, -1)
+
+    def _evaluate_one_straight(self, t: Array) -> tuple[Array, Array, Array]:
+        """:meth:`evaluate` for one ship on a straight course: the encounter frequencies, the RAO
+        and so the (21, N) weights of sin(phi) and cos(phi) are constant, and all 21 outputs are
+        ``A @ sin(phi) + C @ cos(phi)`` (the same sums as :meth:`evaluate`, regrouped per wave:
+        ``x = sum_j sin(phi_j) (a cos eps Hr - a sin eps Hi)_j + cos(phi_j) (a cos eps Hi +
+        a sin eps Hr)_j``, the rate with ``theta' = w_e``, the acceleration ``-w_e^2 x``:
+        ``theta'' = 0``); held to the general form at 1e-12 by the tests."""
+        if self._one is None:
+            _, vel, _, psi = self.track.mean(t[:1])
+            we = self._w - self._k * float(vel[0] @ self._u)
+            h = self._rao(we, float(psi[0]))  # (6, N)
+            ac, as_ = self._ac[0], self._as[0]
+            p = np.vstack([ac * h.real - as_ * h.imag, ac])  # (7, N): the weight of sin(phi)
+            q = np.vstack([ac * h.imag + as_ * h.real, as_])  # of cos(phi)
+            a_m = np.vstack([p, -we * q, -(we * we) * p])  # (21, N)
+            c_m = np.vstack([q, we * p, -(we * we) * q])
+            self._one = (np.ascontiguousarray(a_m), np.ascontiguousarray(c_m))
+        a_m, c_m = self._one
+        tr = self.track  # its straight mean track u . p(t) (ShipTrack.mean's formulas)
+        ut = tr.speed_m_s * t
+        s0 = ((tr.start_ne_m[0] + ut * math.cos(tr.course_rad)) * self._u[0]
+              + (tr.start_ne_m[1] + ut * math.sin(tr.course_rad)) * self._u[1])
+        phi = np.multiply.outer(t, self._w) - np.multiply.outer(s0, self._k)  # (K, N)
+        res = np.sin(phi) @ a_m.T + np.cos(phi) @ c_m.T  # (K, 21)
+        kk = t.size
+        return (np.ascontiguousarray(res[:, 0:7]).reshape(kk, 7), np.ascontiguousarray(res[:, 7:14]).reshape(kk, 7),
+                np.ascontiguousarray(res[:, 14:21]).reshape(kk, 7))

@@ -16,7 +16,7 @@ checks V_pad and A_pad against finite differences of P_pad.
 Contact (:class:`ShipContact`). The gear's force law (:class:`sitl_bridge.gear.GearContact`) is
 that of a level pad at rest; on the ship it is evaluated in the pad's frame: the vehicle's
 position, velocity, attitude and body rates relative to the pad (``R^T (x - P_pad)``,
-``R^T (v - V_pad - w x (x - P_pad))``, ``q_pad^-1 (x) q``, ``omega - R_b^T w``), so that each foot's
+``R^T (v - V_pad - w x (x - P_pad))``, the attitude ``R^T R_b``, ``omega - R_b^T w``), so that each foot's
 penetration is its depth below the tilted pad plane and its sliding speed is relative to the
 deck point under it; the lowest foot touches first. The force comes back to NED as ``R F``; the
 moment is in the vehicle's body axes either way. On a ship the friction is the stick-slip state
@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from companion.frames import quat_conjugate, quat_from_euler, quat_multiply
+from companion.frames import quat_from_euler
 from companion.params import VehicleParams
 from sitl_bridge.gear import ContactParams, GearContact
 from sitl_bridge.ship import ShipTrack
@@ -84,9 +84,13 @@ def _cross(a: Array, b: Array) -> Array:
 
 
 def pad_pose(track: ShipTrack, t_s: Array, motion: tuple[Array, Array, Array], lever_frd_m: Array,
-             z_g_m: float) -> PadPose:
+             z_g_m: float, accelerations: bool = True) -> PadPose:
     """The pad's pose at times ``t_s`` (K,) from the wave motions (values, rates, accelerations,
-    each (K, 7, B): surge, sway, heave up, roll, pitch, yaw, eta) (module docstring)."""
+    each (K, 7, B): surge, sway, heave up, roll, pitch, yaw, eta) (module docstring). Without
+    ``accelerations`` (the contact's pose) neither the pad's acceleration nor the deck's
+    quaternion is computed (both NaN: :meth:`ShipContact.forces_cm` reads the rotation) and the
+    lever arm's rotation is a sum of three columns (within 1e-15 of the full pose's product);
+    every other field is the full pose's, bit for bit."""
     val, der, dd = motion
     pos2, vel2, acc2, psi0 = track.mean(t_s)
     r_turn = track.turn_rate_rad_s
@@ -108,23 +112,33 @@ def pad_pose(track: ShipTrack, t_s: Array, motion: tuple[Array, Array, Array], l
     rot[:, 2, 1] = ct * sf
     rot[:, 2, 2] = ct * cf
     wb = np.stack([phd - psd * st, thd * cf + psd * sf * ct, -thd * sf + psd * cf * ct], axis=1)
+    w_ned = np.einsum("kijb,kjb->kib", rot, wb)
+    ix, iy = sud - r_turn * sw, swd + r_turn * su
+    p = np.stack([pos2[:, 0:1] + c0 * su - s0 * sw, pos2[:, 1:2] + s0 * su + c0 * sw, -z_g_m - hv], axis=1)
+    v = np.stack([vel2[:, 0:1] + c0 * ix - s0 * iy, vel2[:, 1:2] + s0 * ix + c0 * iy, -hvd], axis=1)
+    lev = np.asarray(lever_frd_m, dtype=float)
+    if not accelerations:
+        rho_c = rot[:, :, 0] * lev[0] + rot[:, :, 1] * lev[1] + rot[:, :, 2] * lev[2]
+        nan = np.full(p.shape, np.nan)
+        return PadPose(
+            pos_ned_m=p + rho_c, vel_ned_m_s=v + _cross(w_ned, rho_c), accel_ned_m_s2=nan,
+            rot_deck_to_ned=rot, q_ned_to_deck=np.full((p.shape[0], 4) + p.shape[2:], np.nan),
+            omega_ned_rad_s=w_ned, omega_frd_rad_s=wb, euler_rad=np.stack([ph, th, ps], axis=1),
+            ship_pos_ned_m=p, ship_vel_ned_m_s=v, eta_m=val[:, 6],
+        )
+    rho = np.einsum("kijb,j->kib", rot, lev)
+    wxr = _cross(w_ned, rho)
+    q = quat_from_euler(ph, th, ps)  # (K, B, 4)
     wbd = np.stack([
         phdd - psdd * st - psd * thd * ct,
         thdd * cf - thd * phd * sf + psdd * sf * ct + psd * phd * cf * ct - psd * thd * sf * st,
         -thdd * sf - thd * phd * cf + psdd * cf * ct - psd * phd * sf * ct - psd * thd * cf * st,
     ], axis=1)
-    w_ned = np.einsum("kijb,kjb->kib", rot, wb)
     a_ned = np.einsum("kijb,kjb->kib", rot, wbd)
-    # the centre of motion: mean track + surge/sway in the track's axes + heave
-    ix, iy = sud - r_turn * sw, swd + r_turn * su
+    # the centre of motion: mean track + surge/sway in the track's axes + heave (p, v above)
     jx = sudd - 2 * r_turn * swd - r_turn**2 * su
     jy = swdd + 2 * r_turn * sud - r_turn**2 * sw
-    p = np.stack([pos2[:, 0:1] + c0 * su - s0 * sw, pos2[:, 1:2] + s0 * su + c0 * sw, -z_g_m - hv], axis=1)
-    v = np.stack([vel2[:, 0:1] + c0 * ix - s0 * iy, vel2[:, 1:2] + s0 * ix + c0 * iy, -hvd], axis=1)
     a = np.stack([acc2[:, 0:1] + c0 * jx - s0 * jy, acc2[:, 1:2] + s0 * jx + c0 * jy, -hvdd], axis=1)
-    rho = np.einsum("kijb,j->kib", rot, np.asarray(lever_frd_m, dtype=float))
-    wxr = _cross(w_ned, rho)
-    q = quat_from_euler(ph, th, ps)  # (K, B, 4)
     return PadPose(
         pos_ned_m=p + rho, vel_ned_m_s=v + wxr,
         accel_ned_m_s2=a + _cross(a_ned, rho) + _cross(w_ned, wxr),
@@ -150,7 +164,9 @@ class ShipContact:
         self._one: tuple[OneContact, float, float, Array, Array] | None = None
         self._one_rows: tuple[list[list[float]], list[list[float]]] | None = None
         self._pose: PadPose | None = None
-        self._xr = np.zeros((17, batch))
+        self._xr = np.zeros((17, batch))  # the vehicle in the pad's frame (its quaternion unused)
+        self._rb9 = np.empty((9, batch))  # the vehicle's rotation body-to-NED, row-major
+        self._dv = np.empty((3, 2, batch))
         self._fd = np.zeros((3, batch))
         self._zero_z = np.zeros(batch)
         self._zero_v = np.zeros((3, batch))
@@ -201,20 +217,25 @@ class ShipContact:
         vehicles ``x`` (17, B); returns (touching, deepest penetration, closing speed (B,))."""
         pose = self._pose if self._pose is not None else self._pose_now()
         r = pose.rot_deck_to_ned[k]  # (3, 3, B)
-        d = x[0:3] - pose.pos_ned_m[k]
+        dv = self._dv  # (3, 2, B): the position and velocity relative to the pad, NED
+        d, vv = dv[:, 0], dv[:, 1]
+        np.subtract(x[0:3], pose.pos_ned_m[k], out=d)
+        np.subtract(x[3:6], pose.vel_ned_m_s[k], out=vv)
+        vv -= _cross(pose.omega_ned_rad_s[k], d)
         xr = self._xr
-        xr[0:3] = np.einsum("ijb,ib->jb", r, d)
-        vv = x[3:6] - pose.vel_ned_m_s[k] - _cross(pose.omega_ned_rad_s[k], d)
-        xr[3:6] = np.einsum("ijb,ib->jb", r, vv)
-        xr[6:10] = quat_multiply(quat_conjugate(pose.q_ned_to_deck[k].T), x[6:10].T).T
-        # omega - R_b^T w = omega - R_rel^T w_b, R_rel = R^T R_b the attitude relative to the deck
-        # (from the gear's quadratic-form table) and w_b the deck's body rates
+        xr[0:6].reshape(2, 3, -1).transpose(1, 0, 2)[...] = np.einsum("ijb,icb->jcb", r, dv)
+        # the attitude relative to the deck as the matrix R_rel = R^T R_b (R_b from the vehicle's
+        # quaternion by the gear's quadratic-form table), made here for the gear too (its
+        # rotation_ready); omega - R_b^T w = omega - R_rel^T w_b with w_b the deck's body rates
         g = self.gear
-        xr[6:10].take(g._qq_idx, 0, g._qq2, "clip")
+        x[6:10].take(g._qq_idx, 0, g._qq2, "clip")
         np.multiply(g._qq2[:10], g._qq2[10:], out=g._qq)
-        r_rel = (g._cmat @ g._qq).reshape(3, 3, -1)
+        np.matmul(g._cmat, g._qq, out=self._rb9)
+        r_rel = g._r9.reshape(3, 3, -1)
+        np.einsum("mib,mjb->ijb", r, self._rb9.reshape(3, 3, -1), out=r_rel)
         xr[10:13] = x[10:13] - (r_rel * pose.omega_frd_rad_s[k][:, None, :]).sum(axis=0)
-        touching, pen = self.gear.forces_cm(xr, self._zero_z, self._zero_v, self._fd, moment_out)
+        touching, pen = self.gear.forces_cm(xr, self._zero_z, self._zero_v, self._fd, moment_out,
+                                            rotation_ready=True)
         force_out[:] = np.einsum("ijb,jb->ib", r, self._fd)
         return touching, pen, xr[5].copy()
 

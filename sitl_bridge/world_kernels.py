@@ -176,6 +176,8 @@ class StepKernels:
             pv_l = [tuple(r) for r in pad_v[:, 0, :].tolist()]
         elif active and ship is not None:
             one = ship.one_source()  # the generated one-vehicle contact and the chunk's motions
+        if one is not None:  # (unpacked once per chunk, not at each step)
+            fn, t0s, dts, vl, dl, sst = one
         for k in range(n):
             freeze = False
             ang = zero3
@@ -186,7 +188,6 @@ class StepKernels:
                     fx, fy, fz, bx, by, bz, touching, pen = forces(xs, pzk, pvk)
                     events(t0 + k * dt, xs[5] - pvk[2], touching, pen)
                 elif one is not None:  # the ship's pad, one generated function (ship_gear)
-                    fn, t0s, dts, vl, dl, sst = one
                     fx, fy, fz, bx, by, bz, touching, pen, vrel = fn(xs, t0s + dts * k, vl[k], dl[k], sst)
                     events(t0 + k * dt, vrel, touching, pen)
                 else:  # the tilted, moving pad of a ship underway, in the pad's frame

@@ -120,10 +120,10 @@ class WorldShip:
         self._prev: tuple[Array, Array] | None = None  # (top z, |pad vz| + r |w|) at the last end
         self._prev_one: tuple[float, float] | None = None  # the same for one ship, floats
 
-    def _pose(self, t: Array, val: Array, der: Array, dd: Array) -> PadPose:
+    def _pose(self, t: Array, val: Array, der: Array, dd: Array, accelerations: bool = True) -> PadPose:
         shape = (t.size, N_CHANNELS, self.batch)
         return pad_pose(self.track, t, (val.reshape(shape), der.reshape(shape), dd.reshape(shape)),
-                        self.lever_frd_m, self.z_g_m)
+                        self.lever_frd_m, self.z_g_m, accelerations)
 
     def pose_at(self, t_s: float, row: tuple[Array, Array, Array]) -> PadPose:
         """The pad's pose (K = 1) at ``t_s`` from the motions' row there (values, rates, accelerations)."""
@@ -198,7 +198,8 @@ class WorldShip:
         t0, n, (val, der, dd) = self._pending
         def make_pose() -> PadPose:
             t: Array = t0 + self.dt_s * np.arange(n + 1, dtype=float)
-            return self._pose(t, val, der, dd)
+            # what the contact reads (B > 1: no acceleration, no quaternion; B = 1 runs self._one)
+            return self._pose(t, val, der, dd, accelerations=self.batch == 1)
 
         self.contact.set_source(make_pose)
         if self._one is not None:  # one vehicle: the generated contact on the motions at steps 0..n - 1

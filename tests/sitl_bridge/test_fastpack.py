@@ -9,6 +9,7 @@ import pytest
 
 from companion.mav import mavlink2
 from sitl_bridge import fastpack as FP
+from sitl_bridge import inputs as inputs_mod
 from sitl_bridge import lockstep as lockstep_mod
 from sitl_bridge import telemetry as telemetry_mod
 from sitl_bridge.cli import build, build_parser
@@ -180,6 +181,11 @@ def test_server_wire_bytes_equal_with_and_without_the_fast_path(argv, monkeypatc
     # re-sends with advance=False); here no re-send is due within a minute, and no frame's
     # wait times out within 30 s, so the wire depends on the code paths only.
     monkeypatch.setattr(lockstep_mod, "HOLD_MIN_INTERVAL_S", 60.0)
+    # Selfstep reads the echo's answers in polls of at most RX_POLL_BUDGET_S of wall time (a
+    # flood must not delay telemetry): on a loaded machine a poll ran out of it now and then and
+    # left a datagram to the next instant, one frame more in one of the two runs. No poll runs
+    # out of a minute here, so again the wire depends on the code paths only.
+    monkeypatch.setattr(inputs_mod, "RX_POLL_BUDGET_S", 60.0)
     argv = argv + ["--log-level", "warning", "--lockstep-timeout", "30"]
     fast = _wire(argv)
     monkeypatch.setattr(telemetry_mod, "fast_ok", lambda mav: False)

@@ -250,3 +250,57 @@ def test_the_contact_makes_the_pose_only_when_asked() -> None:
     touching, _, _ = sc.forces_cm(x, 1, f, m)
     sc.forces_cm(x, 0, f, m)
     assert made == [1] and not touching.any() and not f.any()
+
+
+@pytest.mark.parametrize("turn_deg_s", [0.0, 2.0])
+def test_the_contact_pose_without_accelerations_is_the_full_pose(turn_deg_s: float) -> None:
+    # the contact's lean pose (no acceleration, no quaternion) has the full pose's fields: the
+    # rotation and rates bit for bit, the pad's position and velocity (the lever arm's rotation
+    # summed by columns) within 1e-12
+    track = ShipTrack.make(12.0, 30.0, turn_deg_s, (0.0, 0.0), ship_preset("frigate"))
+    t = np.linspace(0.0, 3.0, 21)
+    rng = np.random.default_rng(2)
+    b = 3
+    v, d, a = _synthetic(t)
+    motion = tuple(m * rng.uniform(0.5, 1.5, (1, 1, b)) for m in (v, d, a))
+    full = pad_pose(track, t, motion, LEVER, 1.0)
+    lean = pad_pose(track, t, motion, LEVER, 1.0, accelerations=False)
+    for f in full.__dataclass_fields__:
+        got, ref = getattr(lean, f), getattr(full, f)
+        assert got.shape == ref.shape, f
+        if f in ("accel_ned_m_s2", "q_ned_to_deck"):
+            assert np.all(np.isnan(got)), f
+        elif f in ("pos_ned_m", "vel_ned_m_s"):
+            assert np.allclose(got, ref, rtol=0.0, atol=1e-12), f
+        else:
+            assert np.array_equal(got, ref), f
+
+
+def test_the_contact_on_the_lean_pose_equals_the_contact_on_the_full_pose() -> None:
+    # the batch world's contact reads the lean pose (no quaternion): the same forces and moments
+    # as on the full pose for vehicles resting tilted on a rolling, turning pad
+    track = ShipTrack.make(10.0, 20.0, 1.5, (0.0, 0.0), ship_preset("frigate"))
+    t = np.array([2.0, 2.001, 2.002])
+    b = 3
+    motion = tuple(np.repeat(m, b, axis=2) for m in _synthetic(t))
+    full = pad_pose(track, t, motion, LEVER, 1.0)  # type: ignore[arg-type]
+    lean = pad_pose(track, t, motion, LEVER, 1.0, accelerations=False)  # type: ignore[arg-type]
+    veh = load_vehicle()
+    rng = np.random.default_rng(5)
+    x = np.zeros((17, b))
+    k = 1
+    x[0:3] = full.pos_ned_m[k] + full.rot_deck_to_ned[k][:, 2, :] * (-(veh.landing_gear_height_m - 0.002))
+    x[3:6] = full.vel_ned_m_s[k] + rng.normal(0.0, 0.05, (3, b))
+    x[6:10] = (full.q_ned_to_deck[k] + rng.normal(0.0, 0.02, (4, b)))
+    x[6:10] /= np.linalg.norm(x[6:10], axis=0)
+    x[10:13] = rng.normal(0.0, 0.1, (3, b))
+    out = []
+    for pose in (full, lean):
+        sc = ShipContact(veh, ContactParams(), b, stick_dt_s=0.001)
+        sc.set_pose(pose)
+        f, m = np.zeros((3, b)), np.zeros((3, b))
+        touching, pen, vrel = sc.forces_cm(x, k, f, m)
+        out.append((f, m, touching, pen, vrel, sc.stick.s.copy()))  # type: ignore[union-attr]
+    assert out[0][2].all() and np.abs(out[0][0]).max() > 1.0
+    for a, c in zip(out[0], out[1], strict=True):
+        np.testing.assert_allclose(a, c, rtol=1e-9, atol=1e-9)

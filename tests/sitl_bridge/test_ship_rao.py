@@ -138,3 +138,22 @@ def test_the_motions_equal_the_direct_sum_over_the_waves(turn_deg_s: float) -> N
         assert np.allclose(d[i].reshape(7, b)[:6], xd, atol=1e-12)
         assert np.allclose(dd[i].reshape(7, b)[:6], xdd, atol=1e-12)
         assert np.allclose(v[i].reshape(7, b)[6], (a * s_).sum(-1), atol=1e-12)
+
+
+@pytest.mark.parametrize("preset", ["frigate", "patrol", "workboat"])
+def test_the_one_ship_straight_course_form_equals_the_general_form(preset: str) -> None:
+    # the B = 1 straight-course fast path (constant weights of sin / cos phi) against the
+    # general per-time form it regroups, over a long run (phases at t = 2000 s)
+    rng = np.random.default_rng(4)
+    n = 200
+    w = np.linspace(0.3, 3.0, n)
+    a, e = rng.uniform(0.01, 0.2, n), rng.uniform(0, 2 * math.pi, n)
+    tr = ShipTrack.make(10.0, 35.0, 0.0, (3.0, -2.0), ship_preset(preset))
+    waves = ShipWaves(w, a, e, _table(preset), tr, 2.5, 1)
+    t = np.array([0.0, 0.05, 3.3, 17.0, 2000.0])
+    fast = waves.evaluate(t)
+    ref = waves._evaluate_general(t)
+    for f, r in zip(fast, ref, strict=True):
+        assert f.shape == r.shape == (t.size, 7)
+        assert np.allclose(f, r, rtol=0.0, atol=1e-12 * max(1.0, float(np.abs(r).max())))
+    assert not np.array_equal(fast[1], np.zeros_like(fast[1]))  # the rates are not trivially 0
