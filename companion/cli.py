@@ -264,6 +264,11 @@ def main(argv: list[str] | None = None) -> int:
         from companion.tasks.home import HomeOnPad
 
         link.service_hooks.append(HomeOnPad(link, profile.home_on_pad_period_s, lambda: daemon.phase.commanding))
+    if profile.quiet_unused_streams:  # the autopilot's streams the companion does not read, off (daemon_streams)
+        from companion.daemon_streams import QuietStreams
+
+        quiet = QuietStreams(link, lambda: daemon.setup_done and daemon.ticks >= 2, args.time_source == "telemetry")
+        link.service_hooks.append(quiet)
     pad_rx = None
     if args.pad_sensor is not None:  # the pad camera's LANDING_TARGET, fused by the estimator (companion/pad_sensor.py)
         from companion.pad_sensor import attach_pad_sensor

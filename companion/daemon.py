@@ -366,8 +366,8 @@ class Daemon:
             return False  # LINK_LOST: the autopilot's failsafe has the vehicle, nothing keeps offboard alive
         if cmd is not None:
             mask = self.ap_profile.type_mask if self.ap_profile else TYPE_MASK_IGNORE_BODY_RATES
-            q = [float(v) for v in cmd.q_ned_to_frd]
-            r = [float(v) for v in cmd.body_rates_frd_rad_s]
+            q = np.asarray(cmd.q_ned_to_frd, dtype=float).tolist()  # python floats, as float(v) makes them
+            r = np.asarray(cmd.body_rates_frd_rad_s, dtype=float).tolist()
             self._last_setpoint = (q, r, float(cmd.thrust), mask)
         elif self._last_setpoint is None:
             return False

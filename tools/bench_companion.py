@@ -9,7 +9,8 @@ latency on UDP loopback against the real ``companion`` process.
 Targets (issue 6): control computation median < 100 us per tick; latency p99 < 1 ms.
 Targets (issue 15, as ratios to a reference measured in the same run, so that a loaded machine
 moves both): latency p99 <= 3x and median <= 2x a bare pymavlink echo; the companion process
-in a real-time landing <= 5 % of one core.
+in a real-time landing <= 5 % of one core (measured with the paper's profile and with
+``quiet_unused_streams: true``, :mod:`companion.daemon_streams`, alternated).
 
 1. **Control**: :meth:`companion.control.law.LandingController.update` with batch shape ``()``
    (the daemon's), on varied inputs; also a batch of 500 (the campaign's) per call.
@@ -266,15 +267,26 @@ def bench_latency(seconds: float, rate_hz: float, target: str = "companion") -> 
             "cpu_per_frame_us": 1e6 * (cpu1 - cpu0) / max(a.size, 1)}
 
 
-def bench_landing(seconds: float, warmup_s: float = 2.0) -> dict[str, float]:
-    """The companion's CPU % of one core and RSS in a real-time landing against sitl-bridge."""
+def _quiet_profile(logdir: str) -> list[str]:
+    """``--profile`` of the paper's profile with ``quiet_unused_streams: true`` (companion.daemon_streams)."""
+    from companion.profile import PAPER_PROFILE_PATH
+
+    path = os.path.join(logdir, "profile_quiet.yaml")
+    with open(path, "w", encoding="utf-8") as f:
+        f.write(open(PAPER_PROFILE_PATH, encoding="utf-8").read() + "\nquiet_unused_streams: true\n")
+    return ["--profile", path]
+
+
+def bench_landing(seconds: float, warmup_s: float = 2.0, quiet: bool = False) -> dict[str, float]:
+    """The companion's CPU % of one core and RSS in a real-time landing against sitl-bridge;
+    ``quiet``: with the profile's ``quiet_unused_streams`` (the streams it does not read, off)."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     logdir = tempfile.mkdtemp(prefix="bench_companion_rt_")
     comp = subprocess.Popen([sys.executable, "-m", "companion", "--autopilot", f"udpin:127.0.0.1:{port}",
                              "--log", logdir, "--link-timeout", "30", "--autopilot-type", "px4",
-                             "--max-time", str(seconds + 120)],
+                             "--max-time", str(seconds + 120)] + (_quiet_profile(logdir) if quiet else []),
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     time.sleep(0.5)
     sim = subprocess.Popen([sys.executable, "-m", "sitl_bridge", "--clock", "realtime", "--url",
@@ -365,17 +377,23 @@ def main(argv: list[str] | None = None) -> int:
               f"CPU per frame {cpn['cpu_per_frame_us'] / max(e['cpu_per_frame_us'], 1e-9):.1f}x")
     if args.landing_seconds > 0:
         load0 = cpu_busy()
-        ls = [bench_landing(args.landing_seconds) for _ in range(max(1, min(args.repeats, 2)))]
-        m = {k: float(np.median([r[k] for r in ls])) for k in ("cpu_pct", "rss_mb", "sim_cpu_pct", "tick_hz",
-                                                               "cpu_per_tick_us")}
-        print(f"real-time landing ({len(ls)} x {args.landing_seconds:g} s wall, sitl-bridge --clock realtime, "
+        n = max(1, min(args.repeats, 2))
+        both: dict[bool, list[dict[str, float]]] = {False: [], True: []}
+        for _ in range(n):  # alternated, so that a change of the machine's load moves both
+            for quiet in (False, True):
+                both[quiet].append(bench_landing(args.landing_seconds, quiet=quiet))
+        print(f"real-time landing ({n} x {args.landing_seconds:g} s wall each, sitl-bridge --clock realtime, "
               f"logs on; {load_since(load0)}):")
-        each = ", ".join(f"{r['cpu_pct']:.1f}" for r in ls)
-        print(f"  companion CPU {m['cpu_pct']:.1f} % of one core (runs {each})  RSS {m['rss_mb']:.0f} MB  "
-              f"at {m['tick_hz']:.1f} ticks/s (sitl-bridge {m['sim_cpu_pct']:.0f} %)")
-        print(f"  companion CPU per tick {m['cpu_per_tick_us']:.0f} us -> at 50 Hz "
-              f"{m['cpu_per_tick_us'] * 50e-4:.1f} % of one core (target <= 5; the projection counts when a loaded "
-              f"machine keeps the simulator below real time)")
+        for quiet, ls in both.items():
+            m = {k: float(np.median([r[k] for r in ls])) for k in ("cpu_pct", "rss_mb", "sim_cpu_pct", "tick_hz",
+                                                                   "cpu_per_tick_us")}
+            each = ", ".join(f"{r['cpu_pct']:.1f}" for r in ls)
+            print(f"  {'quiet_unused_streams: true' if quiet else 'the paper profile'}:")
+            print(f"    companion CPU {m['cpu_pct']:.1f} % of one core (runs {each})  RSS {m['rss_mb']:.0f} MB  "
+                  f"at {m['tick_hz']:.1f} ticks/s (sitl-bridge {m['sim_cpu_pct']:.0f} %)")
+            print(f"    companion CPU per tick {m['cpu_per_tick_us']:.0f} us -> at 50 Hz "
+                  f"{m['cpu_per_tick_us'] * 50e-4:.1f} % of one core (target <= 5; the projection counts when a "
+                  f"loaded machine keeps the simulator below real time)")
     return 0
 
 

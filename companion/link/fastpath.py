@@ -36,6 +36,8 @@ _MAP: dict[int, Any] = mavlink2.mavlink_map
 _BadData: Any = mavlink2.MAVLink_bad_data
 _MAVError: Any = mavlink2.MAVError
 _CRC_EXTRA: dict[int, bytes] = {i: bytes((int(c.crc_extra),)) for i, c in _MAP.items()}
+_MCRF4XX: Any = getattr(mavlink2, "mcrf4xx", None)
+"""fastcrc's CRC-16/MCRF4XX (:func:`companion.link.fastdecode.crc_ok`'s), or None."""
 
 SkipRule = Callable[[int, int, int], "str | None"]
 """``(src_sys, src_comp, msg_id)`` -> the ignored kind (``rx_ignored``) of a frame the link does
@@ -85,7 +87,16 @@ def split_frames(data: bytes, mav: Any, skip: SkipRule, fast_ids: frozenset[int]
     """
     n = len(data)
     if n >= 12 and data[0] == 0xFD and data[2] == 0 and n == 12 + data[1]:
-        spans: list[tuple[int, int]] | None = [(0, n)]  # one whole frame: the usual datagram
+        # one whole frame: the usual datagram; an ignored one (most are) handled here at once
+        msg_id = data[7] | (data[8] << 8) | (data[9] << 16)
+        if msg_id in _MAP and _MCRF4XX is not None:
+            kind = skip(data[5], data[6], msg_id)
+            if kind is not None and _MCRF4XX(_CRC_EXTRA[msg_id], _MCRF4XX(data[1:-2], 0xFFFF)) == \
+                    data[n - 2] | (data[n - 1] << 8):
+                mav.total_bytes_received += n
+                mav.total_packets_received += 1
+                return [SkippedFrame(data[5], data[6], msg_id, kind, data)]
+        spans: list[tuple[int, int]] | None = [(0, n)]
     else:
         spans = _spans(data, n)
     if spans is None:

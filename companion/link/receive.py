@@ -128,9 +128,17 @@ class ReceiveMixin:
         last_pos_index = -1
         observers = self.rx_observers
         dispatch = self._dispatch
+        ignored = self.ignored
+        cfg = self.cfg
+        ap_sys, ap_comp = cfg.vehicle_system_id, cfg.autopilot_component_id
         for msg in msgs:
             for observe in observers:
                 observe(msg, now)
+            if msg.__class__ is SkippedFrame:  # :meth:`_skipped` inlined (most frames are these)
+                if msg.src_sys == ap_sys and msg.src_comp == ap_comp:
+                    self.last_autopilot_rx_s = now
+                ignored[msg.kind] += 1
+                continue
             ev = dispatch(msg, now)
             if ev is not None:
                 if ev.kind == "position":

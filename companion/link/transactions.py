@@ -173,6 +173,11 @@ class TransactionsMixin:
         tx.deadline_s = math.inf  # not due for a retry before it has been sent
         self._deferred.append(send)
 
+    def defer(self, send: Callable[[], None]) -> None:
+        """Run ``send`` at the next :meth:`send_deferred` (frame-driven: at the next frame, before
+        its setpoint), after what is already held back."""
+        self._deferred.append(send)
+
     def send_deferred(self) -> int:
         """Send what :attr:`defer_replies` held back, in order; returns how many."""
         todo, self._deferred = self._deferred, []

@@ -326,6 +326,7 @@ class Transport:
         rxbuf = self._rxbuf
         view = memoryview(rxbuf)
         max_drain = self.max_drain
+        mav, skip, fast_ids = conn.mav, self._skip_now, self._fast_ids_now
         n = 0
         while True:
             if n >= max_drain or (deadline_s is not None and n and time.monotonic() >= deadline_s):
@@ -343,7 +344,11 @@ class Transport:
                 if server:
                     conn.clients.add(addr)
                     conn.clients_last_alive[addr] = time.time()
-                msgs = self._parse_datagram(bytes(view[:nbytes]))
+                data = bytes(view[:nbytes])
+                # _parse_datagram's fast path called here at once (None: the ordinary parse)
+                msgs = split_frames(data, mav, skip, fast_ids) if skip is not None else None
+                if msgs is None:
+                    msgs = self._parse_datagram(data)
             except Exception as exc:  # noqa: BLE001 - a parser or socket error must not stop the loop
                 counters["rx_errors"] += 1
                 if counters["rx_errors"] == 1:

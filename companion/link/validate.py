@@ -113,17 +113,24 @@ def parse_odometry(msg: Any, now_wall_s: float, telemetry_s: float) -> DeckSampl
         raise Rejected("bad_frame")
     if int(msg.quality) <= 0:
         raise Rejected("quality_zero")
-    p = _finite((msg.x, msg.y, msg.z))
-    v = _finite((msg.vx, msg.vy, msg.vz))
+    # the checks of _finite and _max_abs written out on the three components (the same sums,
+    # in the same order: this runs at every frame)
+    x, y, z = float(msg.x), float(msg.y), float(msg.z)
+    if not math.isfinite(x + y + z):
+        raise Rejected("not_finite")
+    vx, vy, vz = float(msg.vx), float(msg.vy), float(msg.vz)
+    if not math.isfinite(vx + vy + vz):
+        raise Rejected("not_finite")
     q = _finite(msg.q)
-    if _max_abs(p) > MAX_POSITION_M or _max_abs(v) > MAX_SPEED_M_S:
+    if max(abs(x), abs(y), abs(z)) > MAX_POSITION_M or max(abs(vx), abs(vy), abs(vz)) > MAX_SPEED_M_S:
         raise Rejected("out_of_range")
     n = math.sqrt(sum(c * c for c in q))
     qn = [c / n for c in q] if abs(n - 1.0) <= QUAT_NORM_TOLERANCE else [1.0, 0.0, 0.0, 0.0]
-    w = [float(msg.rollspeed), float(msg.pitchspeed), float(msg.yawspeed)]
-    rates = np.array(w) if math.isfinite(sum(w)) and _max_abs(w) <= MAX_RATE_RAD_S else np.zeros(3)
-    return DeckSample(int(msg.time_usec), np.array(p), np.array(v), np.array(qn), int(msg.quality), now_wall_s,
-                      telemetry_s, rates_frd_rad_s=rates)
+    wx, wy, wz = float(msg.rollspeed), float(msg.pitchspeed), float(msg.yawspeed)
+    ok = math.isfinite(wx + wy + wz) and max(abs(wx), abs(wy), abs(wz)) <= MAX_RATE_RAD_S
+    rates = np.array((wx, wy, wz)) if ok else np.zeros(3)
+    return DeckSample(int(msg.time_usec), np.array((x, y, z)), np.array((vx, vy, vz)), np.array(qn), int(msg.quality),
+                      now_wall_s, telemetry_s, rates_frd_rad_s=rates)
 
 
 def parse_heartbeat(msg: Any, now_wall_s: float) -> HeartbeatInfo:
