@@ -42,6 +42,7 @@ from companion.params import VehicleParams
 from sitl_bridge.gear import ContactParams, GearContact
 from sitl_bridge.ship import ShipTrack
 from sitl_bridge.ship_gear import OneContact, StickSlip
+from sitl_bridge.ship_kernel import FusedShipContact
 
 __all__ = ["PadPose", "ShipContact", "pad_contact_rows_one", "pad_pose", "pad_pose_one"]
 
@@ -64,6 +65,7 @@ class PadPose:
     ship_pos_ned_m: Array
     ship_vel_ned_m_s: Array
     eta_m: Array
+    lever_frd_m: Array | None = None  # the pad's lever arm (3,): the batch contact's frame (ship_kernel)
 
     def top_z_ned_m(self, radius_m: float) -> Array:
         """(K, B) the highest point of the pad disc (its NED z minimum)."""
@@ -124,7 +126,7 @@ def pad_pose(track: ShipTrack, t_s: Array, motion: tuple[Array, Array, Array], l
             pos_ned_m=p + rho_c, vel_ned_m_s=v + _cross(w_ned, rho_c), accel_ned_m_s2=nan,
             rot_deck_to_ned=rot, q_ned_to_deck=np.full((p.shape[0], 4) + p.shape[2:], np.nan),
             omega_ned_rad_s=w_ned, omega_frd_rad_s=wb, euler_rad=np.stack([ph, th, ps], axis=1),
-            ship_pos_ned_m=p, ship_vel_ned_m_s=v, eta_m=val[:, 6],
+            ship_pos_ned_m=p, ship_vel_ned_m_s=v, eta_m=val[:, 6], lever_frd_m=lev,
         )
     rho = np.einsum("kijb,j->kib", rot, lev)
     wxr = _cross(w_ned, rho)
@@ -144,7 +146,7 @@ def pad_pose(track: ShipTrack, t_s: Array, motion: tuple[Array, Array, Array], l
         accel_ned_m_s2=a + _cross(a_ned, rho) + _cross(w_ned, wxr),
         rot_deck_to_ned=rot, q_ned_to_deck=np.ascontiguousarray(np.moveaxis(q, -1, 1)),
         omega_ned_rad_s=w_ned, omega_frd_rad_s=wb, euler_rad=np.stack([ph, th, ps], axis=1),
-        ship_pos_ned_m=p, ship_vel_ned_m_s=v, eta_m=val[:, 6],
+        ship_pos_ned_m=p, ship_vel_ned_m_s=v, eta_m=val[:, 6], lever_frd_m=lev,
     )
 
 
@@ -173,6 +175,7 @@ class ShipContact:
         self._rows: list[tuple[float, ...]] | None = None
         self._make_pose: Callable[[], PadPose] | None = None
         self._make_rows: Callable[[], list[tuple[float, ...]]] | None = None
+        self._fused: FusedShipContact | None = None  # forces_cm's kernel, made at its first call
 
     def set_pose(self, pose: PadPose) -> None:
         """The pad's pose at the physics steps of the chunk about to run (index k = 0..n)."""
@@ -214,7 +217,22 @@ class ShipContact:
     def forces_cm(self, x: Array, k: int, force_out: Array, moment_out: Array
                   ) -> tuple[NDArray[np.bool_], Array, Array]:
         """Force (3, B) NED and moment (3, B) FRD of the pad at step k of the chunk on the
-        vehicles ``x`` (17, B); returns (touching, deepest penetration, closing speed (B,))."""
+        vehicles ``x`` (17, B); returns (touching, deepest penetration, closing speed (B,)).
+        With the stick-slip friction and a pose with its lever arm: the fused kernel
+        (:mod:`sitl_bridge.ship_kernel`, on the centre of motion's frame), held to
+        :meth:`forces_cm_reference` at 1e-9; otherwise the reference."""
+        pose = self._pose if self._pose is not None else self._pose_now()
+        if self.stick is None or pose.lever_frd_m is None:
+            return self.forces_cm_reference(x, k, force_out, moment_out)
+        if self._fused is None:
+            self._fused = FusedShipContact(self.gear, self.stick, self.batch)
+        return self._fused.forces(x, pose.rot_deck_to_ned[k], pose.ship_pos_ned_m[k], pose.ship_vel_ned_m_s[k],
+                                  pose.omega_frd_rad_s[k], pose.lever_frd_m, force_out, moment_out)
+
+    def forces_cm_reference(self, x: Array, k: int, force_out: Array, moment_out: Array
+                            ) -> tuple[NDArray[np.bool_], Array, Array]:
+        """:meth:`forces_cm` in three stages (the vehicle into the pad's frame, the gear's
+        :meth:`sitl_bridge.gear.GearContact.forces_cm`, the force back to NED): the reference."""
         pose = self._pose if self._pose is not None else self._pose_now()
         r = pose.rot_deck_to_ned[k]  # (3, 3, B)
         dv = self._dv  # (3, 2, B): the position and velocity relative to the pad, NED
@@ -356,6 +374,7 @@ def pad_pose_one(track: ShipTrack, t_s: float, val: list[float], der: list[float
         rot_deck_to_ned=np.array(rot).reshape(1, 3, 3, 1), q_ned_to_deck=col(tuple(q.tolist())),
         omega_ned_rad_s=col(w_ned), omega_frd_rad_s=col(wb), euler_rad=col((ph, th, ps)),
         ship_pos_ned_m=col(p), ship_vel_ned_m_s=col(v), eta_m=np.array([[val[6]]]),
+        lever_frd_m=np.array(lever_frd_m, dtype=float),
     )
 
 

@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 
 from sitl_bridge.deck import DeckHeave
 from sitl_bridge.ship import ShipPreset, ShipTrack, ship_preset
+from sitl_bridge.ship_contact_pose import PoseBuffers, contact_pose
 from sitl_bridge.ship_gear import OneContact, build_one_contact
 from sitl_bridge.ship_motion import N_CHANNELS, ShipWaves
 from sitl_bridge.ship_pad import PadPose, ShipContact, pad_pose, pad_pose_one
@@ -117,6 +118,9 @@ class WorldShip:
             self._one = build_one_contact(cfg.vehicle, contact_params, self.contact.gear.feet_frd_m,  # type: ignore[arg-type]
                                           self.track, self._lever_t, self.z_g_m, cfg.dt_s)
         self._pending: tuple[float, int, tuple[Array, Array, Array]] | None = None
+        # the contact's pose of a chunk, remade into the same arrays at each activate (the contact
+        # reads only the pose of the chunk it runs)
+        self._pose_buffers = PoseBuffers()
         self._prev: tuple[Array, Array] | None = None  # (top z, |pad vz| + r |w|) at the last end
         self._prev_one: tuple[float, float] | None = None  # the same for one ship, floats
 
@@ -198,8 +202,12 @@ class WorldShip:
         t0, n, (val, der, dd) = self._pending
         def make_pose() -> PadPose:
             t: Array = t0 + self.dt_s * np.arange(n + 1, dtype=float)
-            # what the contact reads (B > 1: no acceleration, no quaternion; B = 1 runs self._one)
-            return self._pose(t, val, der, dd, accelerations=self.batch == 1)
+            if self.batch == 1:  # B = 1 runs self._one; this pose only for the float reference
+                return self._pose(t, val, der, dd)
+            # what the batch contact reads: the lean pose (no acceleration, no quaternion)
+            shape = (t.size, N_CHANNELS, self.batch)
+            return contact_pose(self.track, t, (val.reshape(shape), der.reshape(shape)),
+                                self.lever_frd_m, self.z_g_m, self._pose_buffers)
 
         self.contact.set_source(make_pose)
         if self._one is not None:  # one vehicle: the generated contact on the motions at steps 0..n - 1
