@@ -355,6 +355,19 @@ def test_hostile_fields_between_frames_never_break_the_landing_loop(msgs):
 
 FLOOD_RATE = 10_000.0
 FLOOD_S = 4.0
+FLOOD_COUNT = int(FLOOD_RATE * FLOOD_S)
+"""The flood: 40000 datagrams at up to 10 kHz (4 s on an idle machine; later, not fewer, on a busy one)."""
+
+
+def _udp_drops(port: int) -> int:
+    """Datagrams the kernel dropped at the socket bound to ``127.0.0.1:port`` because its receive
+    buffer was full (the ``drops`` column of Linux's /proc/net/udp; 0 where there is none)."""
+    try:
+        rows = Path("/proc/net/udp").read_text().splitlines()[1:]
+    except OSError:
+        return 0
+    want = f"0100007F:{port:04X}"
+    return sum(int(r.split()[-1]) for r in rows if r.split()[1] == want)
 
 
 @pytest.mark.slow
@@ -370,11 +383,12 @@ def test_flood_of_bad_input_keeps_the_tick_rate_and_is_reported(tmp_path):
             t_before = time.monotonic()
             time.sleep(1.0)
             t0 = time.monotonic()
-            flood = subprocess.Popen([sys.executable, "-c", FLOOD_SCRIPT, str(port), str(FLOOD_RATE), str(FLOOD_S), "3",
+            flood = subprocess.Popen([sys.executable, "-c", FLOOD_SCRIPT, str(port), str(FLOOD_RATE), str(FLOOD_COUNT), "3",
                                       str(Path(__file__).resolve().parent)], stdout=subprocess.PIPE, text=True)
-            out, _ = flood.communicate(timeout=FLOOD_S + 30)
+            out, _ = flood.communicate(timeout=90)  # generous: the flooder's own guard is 60 s
             t1 = time.monotonic()
             time.sleep(1.5)  # a health report after the flood
+            drops = _udp_drops(port)  # the companion's socket, still open
             proc.send_signal(signal.SIGTERM)
             code = proc.wait(timeout=60)  # generous: a guard against a hang
         finally:
@@ -387,13 +401,13 @@ def test_flood_of_bad_input_keeps_the_tick_rate_and_is_reported(tmp_path):
         texts = [r.msg.text for r in peer.of_type("STATUSTEXT")]
         rx_bad_values = [r.msg.value for r in peer.of_type("NAMED_VALUE_INT") if r.msg.name == "rx_bad"]
     sent = int(out.strip())
-    assert code == 4 and sent >= 0.8 * FLOOD_RATE * FLOOD_S
+    assert code == 4 and sent == FLOOD_COUNT  # the whole flood went out
     run = json.loads((tmp_path / "logs" / "run.json").read_text())
     # never a crash, never a stalled loop
     answered = lat.size / max(n, 1)
     print(f"flood: {sent} datagrams in {t1 - t0:.2f} s; {n} frames, {answered:.1%} answered, latency median "
           f"{np.median(lat) * 1e3:.2f} ms p95 {np.percentile(lat, 95) * 1e3:.2f} ms max {lat.max() * 1e3:.1f} ms "
-          f"(calm: median {np.median(lat_calm) * 1e3:.2f} ms); rx_bad {run['rx_bad']}")
+          f"(calm: median {np.median(lat_calm) * 1e3:.2f} ms); rx_bad {run['rx_bad']}, kernel drops {drops}")
     assert n >= 0.5 * 50 * (t1 - t0 - 0.2)
     # counts, not milliseconds (the flood sender, the peer and the companion share two cores:
     # on a loaded machine the latencies printed above grow with the load, and the share of
@@ -411,7 +425,11 @@ def test_flood_of_bad_input_keeps_the_tick_rate_and_is_reported(tmp_path):
                 "ATTITUDE_QUATERNION:bad_quaternion", "HEARTBEAT:not_an_autopilot"):
         assert rej.get(key, 0) > 0, (key, rej)
     assert "foreign" not in rej and run["rx_ignored"]["foreign"] > 0  # ignored, not bad
-    assert run["rx_bad"] >= 0.5 * sent
-    assert rx_bad_values and max(rx_bad_values) >= 0.5 * sent
+    # counted: at least half of what reached the companion's socket (all of the flood on an idle
+    # machine; with the CPUs busy the kernel drops what a full receive buffer cannot take: 9537 of
+    # 40000 were counted with two spinners, the rest never reached the companion)
+    delivered = sent - drops
+    assert run["rx_bad"] >= 0.5 * delivered, (run["rx_bad"], sent, drops)
+    assert rx_bad_values and max(rx_bad_values) >= 0.5 * delivered
     assert any(t.startswith("rx_bad +") for t in texts), texts
     assert "health: rx_bad" in (tmp_path / "logs" / "companion.log").read_text()

@@ -285,21 +285,22 @@ def bad_frames(rng: np.random.Generator, n: int = 2000) -> list[tuple[str, bytes
 
 
 FLOOD_SCRIPT = r"""
-import sys, time
+import os, sys, time
 import numpy as np
 sys.path.insert(0, sys.argv[5])
 from udp_peer import bad_frames
 import socket
-port, rate, duration, seed = int(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3]), int(sys.argv[4])
+os.nice(10)  # the flooder shares the machine's 2 cores: the companion and the peer have them first
+port, rate, total, seed = int(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
 frames = [f for _, f in bad_frames(np.random.default_rng(seed), 4000)]
 s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
 s.bind(("127.0.0.1", 0))
 sent, t0, i = 0, time.monotonic(), 0
-while True:
+while sent < total:
     now = time.monotonic()
-    if now - t0 >= duration:
+    if now - t0 >= 60.0:  # a guard against a hang, far beyond the flood's own length at RATE
         break
-    due = int((now - t0) * rate)
+    due = min(total, int((now - t0) * rate))
     while sent < due:
         try:
             s.sendto(frames[i % len(frames)], ("127.0.0.1", port))
@@ -310,5 +311,7 @@ while True:
     time.sleep(0.001)
 print(sent, flush=True)
 """
-"""A process that sends :func:`bad_frames` to ``127.0.0.1:PORT`` at RATE datagrams per second for
-DURATION seconds (argv: PORT RATE DURATION SEED DIR-OF-THIS-MODULE); prints how many it sent."""
+"""A process that sends TOTAL of :func:`bad_frames` to ``127.0.0.1:PORT`` at up to RATE datagrams
+per second (argv: PORT RATE TOTAL SEED DIR-OF-THIS-MODULE); prints how many it sent. A count, not
+a duration: a flooder starved of the CPU sends the same flood, later (a time-boxed one sent fewer
+datagrams on a loaded machine)."""

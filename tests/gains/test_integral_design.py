@@ -142,10 +142,41 @@ def test_bandwidth_limit_and_hover_limit_formulas():
     assert gi.noise_command_m_s2([-3.0, -4.0, -1.0], [1.0, 1.0]) == pytest.approx(5.0)
 
 
+_DESIGN_INTEGRAL = gi.design_integral
+_DESIGNS: dict[tuple, gi.IntegralResult] = {}
+
+
+def _design_integral_once(*args, design=None, **kw):
+    """:func:`gains.integral.design_integral`, solved once per process for the same inputs (the
+    design is deterministic; each takes some 25 s of CPU): the two tests below ask for the same
+    design, at sea state 4, one directly and one through synth-gains. The key is every input
+    (numbers as floats, sequences as tuples, the solver names and the rate weight)."""
+    d = design or gi.IntegralDesign()
+
+    def norm(v):
+        return None if v is None else tuple(float(x) for x in np.ravel(v)) if np.ndim(v) else float(v)
+
+    key = (tuple(norm(a) for a in args), tuple(sorted((k, norm(v)) for k, v in kw.items())),
+           d.solver, d.fallback, d.rate_weight)
+    if key not in _DESIGNS:
+        _DESIGNS[key] = _DESIGN_INTEGRAL(*args, design=d, **kw)
+    return _DESIGNS[key]
+
+
+def _ss4_bounds() -> dict:
+    pytest.importorskip("sitl_bridge.bounds")
+    from tools.synth_gains import sea_bounds
+
+    return sea_bounds(4, None, 3.0, None)
+
+
 @pytest.mark.slow
 def test_design_integral_meets_every_constraint():
-    res = gi.design_integral(2.53, 0.084, E, 9.80665, control_rate_hz=50.0, command_delay_s=0.02,
-                             integral_limit_m_s2=gi.integral_limit_for_hover_error(0.1))
+    b = _ss4_bounds()  # the inputs of synth-gains --sea-state 4 (the next test): one design for both
+    res = _design_integral_once(b["delta_ship_m_s2"], b["delta_wind_m_s2"], [0.141, 0.141], 9.80665,
+                                control_rate_hz=50.0, command_delay_s=0.02,
+                                integral_limit_m_s2=gi.integral_limit_for_hover_error(0.1),
+                                command_noise_bound=None, alpha=None)
     assert res.u_fb_m_s2 + res.integral_limit_m_s2 + res.noise_command_m_s2 <= 9.80665 * (1 + 1e-9)
     assert np.max(np.abs(res.nominal.closed_loop_eigenvalues)) <= res.bandwidth_rad_s * (1 + 1e-6)
     assert res.discrete_spectral_radius < 1.0 and res.k[2] < 0
@@ -154,12 +185,13 @@ def test_design_integral_meets_every_constraint():
 
 
 @pytest.mark.slow
-def test_synth_gains_default_with_a_sea_state_is_the_integral_design(tmp_path, capsys):
+def test_synth_gains_default_with_a_sea_state_is_the_integral_design(tmp_path, capsys, monkeypatch):
     import json
 
     from companion.gainfile import load_gain_file
     from tools.synth_gains import main
 
+    monkeypatch.setattr(gi, "design_integral", _design_integral_once)  # synth-gains imports it at the call
     out = tmp_path / "ss4.yaml"
     assert main(["--sea-state", "4", "--output", str(out), "--json", "-q"]) == 0
     s = json.loads(capsys.readouterr().out)

@@ -64,11 +64,13 @@ def test_sweep_with_progress_and_plots(tmp_path, capsys):
     assert all(r["lambda_max_noise"] > r["lambda_max_nominal"] for r in rows)
 
 
-@pytest.mark.slow  # the integral design (the default objective with --sea-state): ~25 s idle
+@pytest.mark.slow  # the integral design (the default objective with --sea-state)
 def test_sea_state_takes_the_bounds_from_the_sea_model(tmp_path, capsys):
     pytest.importorskip("sitl_bridge.bounds")
     out_file = tmp_path / "ss6.yaml"
-    code, _, err = _run(capsys, "--sea-state", "6", "--wind-kt", "30", "--output", str(out_file))
+    # --alpha 0.7 (about the alpha the default grid picks here): one bisection instead of the
+    # 24-alpha grid (0.2 s instead of ~40 s; the grid is test_integral_design's), the same bounds
+    code, _, err = _run(capsys, "--sea-state", "6", "--wind-kt", "30", "--alpha", "0.7", "--output", str(out_file))
     assert code == 0, err
     g = load_gain_file(out_file)
     from sitl_bridge.bounds import design_bounds

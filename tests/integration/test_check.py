@@ -6,7 +6,9 @@ naming the item, with a wrong hover thrust (``--hover-thrust-error 0.2``: MPC_TH
 0.6, the simulated vehicle hovers at 0.5), a deck source at 5 Hz (``--ship-rate-hz 5``), a deck
 noise twice the gain file's bound (``--deck-noise 0.282,0.282``) and a missing signing key (the
 simulator signs, the companion has no key). Every wait has a timeout; both processes are stopped
-at the end whatever happens.
+at the end whatever happens. What the check grades on the wall clock is the machine's: a case
+whose measured command delay says the simulator was starved is run again (:data:`STARVED_DELAY_S`),
+and an arrival-jitter warning alone does not count against an item the case expects to pass.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from pathlib import Path
 import pytest
 
 from companion.check import CHECK_FAILED_EXIT, ITEM_NAMES
+from companion.check.items import JITTER_WARN
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
@@ -32,7 +35,28 @@ CHECK_TIMEOUT_S = 300.0  # wall: the check itself takes ~3 s, the two start-ups 
 # generous, a guard against a hang (a loaded machine took over 90 s)
 
 
+STARVED_DELAY_S = 0.04
+"""A measured command delay above this (two periods; some 5-10 ms on an idle machine) says the
+simulator was starved of the CPU when it answered: the gain-fit item then grades the machine's load
+(124 ms seen with two spinners: the loop is unstable at that delay, and the deck's hold exceeds
+the margin left), so the check is run again, up to ATTEMPTS times in all."""
+ATTEMPTS = 3
+
+
 def _check(tmp: Path, persona: str, sim_args: list[str], comp_args: list[str] | None = None) -> dict:
+    """:func:`_check_once`, again (in a fresh directory) while the measured delay says the
+    simulator was starved (:data:`STARVED_DELAY_S`); the last attempt is returned whatever it
+    measured, and asserted on like the others."""
+    for attempt in range(ATTEMPTS):
+        r = _check_once(tmp / f"attempt{attempt}", persona, sim_args, comp_args)
+        delay = _items(r).get("gain-fit", {}).get("data", {}).get("delay_s")
+        if not (isinstance(delay, float) and delay > STARVED_DELAY_S):
+            break
+    return r
+
+
+def _check_once(tmp: Path, persona: str, sim_args: list[str], comp_args: list[str] | None = None) -> dict:
+    tmp.mkdir(parents=True, exist_ok=True)
     port = _free_udp_port()
     report = tmp / "check.json"
     sim = comp = None
@@ -90,6 +114,16 @@ def test_check_passes_on_a_good_setup(persona, tmp_path):
     assert items["signing"]["data"]["key_loaded"] is False
 
 
+def _passes(item: dict) -> bool:
+    """PASS, or WARN for the arrival jitter alone: the jitter is the wall clock's (std of the
+    arrival intervals), which the test cannot hold on a shared machine (half a period of it is
+    common with both cores busy); the rate, the hold and the age, on the sender's clock, passed."""
+    if item["status"] == "PASS":
+        return True
+    return (item["status"] == "WARN" and item["data"].get("jitter_fraction", 0.0) > JITTER_WARN
+            and item["text"].endswith("of the period)"))
+
+
 def _assert_fails(r: dict, name: str) -> dict:
     assert r["code"] == CHECK_FAILED_EXIT, _explain(r)
     items = _items(r)
@@ -105,7 +139,7 @@ def test_check_fails_on_a_wrong_hover_thrust(tmp_path):
     items = _assert_fails(r, "hover")
     assert items["hover"]["data"]["hover_thrust"] == pytest.approx(0.6)
     assert "+20 %" in items["hover"]["text"]
-    assert items["deck"]["status"] == "PASS" and items["deck-noise"]["status"] == "PASS", _explain(r)
+    assert _passes(items["deck"]) and items["deck-noise"]["status"] == "PASS", _explain(r)
 
 
 def test_check_fails_on_a_deck_at_5_hz(tmp_path):
@@ -121,7 +155,7 @@ def test_check_fails_on_deck_noise_above_the_bound(tmp_path):
     items = _assert_fails(r, "deck-noise")
     assert items["deck-noise"]["data"]["ratio_height"] > 1.6
     assert items["deck-noise"]["data"]["ratio_vertical_speed"] > 1.6
-    assert items["deck"]["status"] == "PASS", _explain(r)
+    assert _passes(items["deck"]), _explain(r)
 
 
 def test_check_fails_without_the_signing_key(tmp_path):

@@ -70,7 +70,12 @@ def _need_fault_options() -> None:
 
 
 def _profile(tmp: Path, **over: object) -> Path:
-    over = {"track_duration_s": TRACK_S, "retry_track_duration_s": 10.0, "health_period_s": 2.0, **over}
+    # heartbeat_timeout_s: the companion's wall-clock rule (no autopilot message at all for that
+    # long): 10 s instead of 3 s here, generous, so that a simulator process starved of the CPU on
+    # a loaded machine is not an outage; the outages of these tests are on the telemetry clock
+    # (link_gap_s), the same whatever the load (a 3 s stall once read as a link loss before the fault)
+    over = {"track_duration_s": TRACK_S, "retry_track_duration_s": 10.0, "health_period_s": 2.0,
+            "heartbeat_timeout_s": 10.0, **over}
     lines = []
     for line in PAPER_PROFILE_PATH.read_text().splitlines():
         key = line.split(":", 1)[0].strip()
