@@ -22,8 +22,10 @@ from typing import Any
 
 log = logging.getLogger("mavsdk_client")
 
-CONNECT_TIMEOUT_S = 15.0
-CALL_TIMEOUT_S = 10.0
+CONNECT_TIMEOUT_S = 60.0
+"""The autopilot's first HEARTBEAT: sitl-bridge's start (imports, the world) took over 15 s on a
+loaded machine; the wait ends at the first HEARTBEAT."""
+CALL_TIMEOUT_S = 20.0
 CLIMB_S = 4.0
 
 
@@ -117,7 +119,7 @@ def main(argv: list[str]) -> int:
         return 3
     rc = 0
     try:
-        asyncio.run(asyncio.wait_for(fly(port, out), 90.0))
+        asyncio.run(asyncio.wait_for(fly(port, out), 200.0))
     except asyncio.TimeoutError:
         out["error"] = f"timeout at step {out['step']}"
         rc = 2

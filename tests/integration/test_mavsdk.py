@@ -54,11 +54,11 @@ def test_mavsdk_offboard_flow_arms_starts_offboard_and_climbs(tmp_path):
         with open(log_path, "w") as log_file:
             bridge = subprocess.Popen(
                 [*exe("sitl-bridge"), "--start", "landed", "--autopilot-type", "px4",
-                 "--url", f"udpout:127.0.0.1:{port}", "--duration", "120"],
+                 "--url", f"udpout:127.0.0.1:{port}", "--duration", "240"],
                 stdout=log_file, stderr=subprocess.STDOUT, cwd=ROOT)
             try:
                 r = subprocess.run([sys.executable, str(CLIENT), str(port)], capture_output=True,
-                                   text=True, timeout=150, cwd=ROOT)
+                                   text=True, timeout=260, cwd=ROOT)
             except subprocess.TimeoutExpired as exc:  # run() has killed the client
                 pytest.fail(f"the MAVSDK client did not finish in {exc.timeout} s")
     finally:
