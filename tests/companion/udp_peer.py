@@ -24,9 +24,11 @@ import math
 import select
 import socket
 import struct
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -34,15 +36,14 @@ import numpy as np
 from companion import signing
 from companion.mav import mavlink2
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "integration"))  # one port allocator for all tests
+from procs import free_udp_port  # noqa: E402, F401 - the companion tests take it from here
+
 M = mavlink2
 PX4_OFFBOARD = 6 << 16
 PX4_LOITER = (4 << 16) | (3 << 24)
 
 
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class _SockFile:

@@ -3,6 +3,9 @@ and stop a process (SIGTERM, then SIGKILL), each with a timeout."""
 
 from __future__ import annotations
 
+import itertools
+import os
+import random
 import shutil
 import signal
 import socket
@@ -26,10 +29,30 @@ def exe(name: str) -> list[str]:
     pytest.skip(f"{name} is not installed")
 
 
+PORTS_LO, PORTS_PER_WORKER, WORKERS = 20000, 1500, 8
+"""Each pytest-xdist worker hands out its own loopback ports, 20000 + 1500 k onwards, below
+the kernel's ephemeral range (32768-60999 here): a port handed out here and bound a moment
+later by a child process is then never the one the kernel picks meanwhile for another
+socket's ``bind(0)`` or first ``sendto``, nor one another worker hands out. Each process starts
+at its own place in the range (two pytest runs on one machine do not walk it in step)."""
+_handed_out = itertools.count(random.Random(os.getpid()).randrange(PORTS_PER_WORKER))
+
+
 def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+    """A loopback UDP port free now, from this worker's own range (see :data:`PORTS_LO`)."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0")[2:]
+    lo = PORTS_LO + (int(worker) % WORKERS if worker.isdigit() else 0) * PORTS_PER_WORKER
+    for _ in range(PORTS_PER_WORKER):
+        port = lo + next(_handed_out) % PORTS_PER_WORKER
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:  # in use (another run on this machine): the next one
+                continue
+            return port
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:  # the whole range busy: the kernel's pick
         s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+        return int(s.getsockname()[1])
 
 
 def kill(proc: subprocess.Popen | None) -> None:
