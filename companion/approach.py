@@ -60,7 +60,7 @@ from companion import frames
 from companion.control import reference as refs
 from companion.deck_source import MAX_EXTRAPOLATION_S
 from companion.deck_source_heading import MAX_STEP_S, align_heading
-from companion.procedure_math import _PREFLIGHT_TRANSFER_OFF, _mask
+from companion.procedure_math import _LIVE, _PREFLIGHT_TRANSFER_OFF, _mask
 from companion.statemachine import Phase
 
 log = logging.getLogger("companion.approach")
@@ -208,13 +208,17 @@ class PadAccelLead:
         self._a = np.full((int(batch), 2), np.nan)
         self._t: float | None = None
 
-    def update(self, t_s: float, pad_accel_ned_m_s2: Any) -> None:
+    def update(self, t_s: float, pad_accel_ned_m_s2: Any, live: np.ndarray | None = None) -> None:
+        """The fed-forward accelerations (B, 3) at ``t_s`` (None: none at all, a restart); ``live``
+        (B,): the members whose pad is live, the others restart (no feed-forward: the frozen pad)."""
         if pad_accel_ned_m_s2 is None:
             self.jerk_m_s3[:] = 0.0
             self._a[:] = np.nan
             self._t = None
             return
         a = np.asarray(pad_accel_ned_m_s2, dtype=float).reshape(self._a.shape[0], 3)[:, :2]
+        if live is not None and not live.all():
+            a = np.where(live[:, None], a, np.nan)  # a NaN rate: zero, and the next one starts afresh
         t0, self._t = self._t, t_s
         if t0 is not None and t_s == t0:
             return
@@ -258,7 +262,7 @@ class ShipSide:
         """Each reference: the pad acceleration's rate (the lead), turn the held heading (CLIMB,
         TRACK) and track the ship's heading."""
         if self.lead is not None:
-            self.lead.update(t_s, meas.pad_accel_ned_m_s2)
+            self.lead.update(t_s, meas.pad_accel_ned_m_s2, _LIVE[proc.codes])
         q = meas.pad_q_ned_to_frd
         if q is None:
             return

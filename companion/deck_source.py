@@ -263,31 +263,43 @@ class BeaconDeck:
 
 class VelocityDerivative:
     """The pad's horizontal acceleration from successive ODOMETRY velocities (which carry none):
-    the difference quotient on the samples' own ``time_usec``, low-passed with ``tau_s``
+    the difference quotient on the samples' own time, low-passed with ``tau_s``
     (``a <- a + k (dv/dt - a)``, ``k = dt / (tau + dt)``); the vertical component is 0 (the
     lateral law uses the horizontal part only). A gap over :data:`MAX_EXTRAPOLATION_S` or a time
-    going back restarts it (None until two samples)."""
+    going back restarts it (None until two samples).
 
-    def __init__(self, tau_s: float) -> None:
+    One implementation for ``batch`` members sampled together: the daemon's one pad (B = 1,
+    :meth:`update` on ODOMETRY's ``time_usec``) and the campaign's B pads (:meth:`update_batch`,
+    ``tools/campaign/batch.py``)."""
+
+    def __init__(self, tau_s: float, batch: int = 1) -> None:
         self.tau_s = float(tau_s)
         self._t: float | None = None
-        self._v = np.zeros(3)
-        self.accel_ned_m_s2 = np.zeros(3)
+        self._v = np.zeros((int(batch), 3))
+        self.accel_ned_m_s2 = np.zeros((int(batch), 3))
+        """The latest estimate (B, 3)."""
 
-    def update(self, time_usec: int, vel_ned_m_s: Any) -> np.ndarray | None:
-        t, v = int(time_usec) * 1e-6, np.asarray(vel_ned_m_s, dtype=float)
-        t0, self._t = self._t, t
+    def update_batch(self, t_s: float, vel_ned_m_s: Any) -> np.ndarray | None:
+        """The B pads' velocities (B, 3) sampled at ``t_s``: their accelerations (B, 3), None
+        until two samples and after a restart."""
+        v = np.asarray(vel_ned_m_s, dtype=float).reshape(self._v.shape)
+        t0, self._t = self._t, float(t_s)
         v0, self._v = self._v, v.copy()
-        if t0 is None or not 0.0 < t - t0 <= MAX_EXTRAPOLATION_S:
-            self.accel_ned_m_s2 = np.zeros(3)
+        if t0 is None or not 0.0 < t_s - t0 <= MAX_EXTRAPOLATION_S:
+            self.accel_ned_m_s2 = np.zeros_like(v)
             return None
-        dt = t - t0
+        dt = t_s - t0
         k = dt / (self.tau_s + dt)
         a = self.accel_ned_m_s2.copy()
-        a[:2] += k * ((v[:2] - v0[:2]) / dt - a[:2])
+        a[:, :2] += k * ((v[:, :2] - v0[:, :2]) / dt - a[:, :2])
         self.accel_ned_m_s2 = a
         out: np.ndarray = a.copy()
         return out
+
+    def update(self, time_usec: int, vel_ned_m_s: Any) -> np.ndarray | None:
+        """One pad (B = 1): the ODOMETRY sample's ``time_usec`` and velocity (3,); the acceleration (3,)."""
+        a = self.update_batch(int(time_usec) * 1e-6, np.asarray(vel_ned_m_s, dtype=float).reshape(1, 3))
+        return None if a is None else a[0]
 
 
 class DeckSourceSelector:
@@ -336,32 +348,63 @@ class DeckSourceSelector:
 class DeckTiltMonitor:
     """The deck's roll and pitch (deg, the Z-Y-X angles of the deck's ``q_ned_to_frd``) kept as
     peaks per :data:`TILT_BIN_S` bin of the telemetry clock over :data:`TILT_HISTORY_S`, for the
-    deck limits (:func:`deck_limits_reason`): the largest |roll| and |pitch| over a window."""
+    deck limits (:func:`deck_limits_reason`): the largest |roll| and |pitch| over a window.
 
-    def __init__(self) -> None:
-        self.bins: dict[int, tuple[float, float]] = {}
+    One implementation for ``batch`` decks sampled together: the daemon's one deck (B = 1,
+    :meth:`update`, :meth:`peak`, :func:`deck_limits_reason`) and the campaign's B decks
+    (:meth:`update_batch`, :meth:`peaks`, :func:`deck_limits_reasons`). ``bins`` maps a bin to
+    its peaks ``(roll (B,), pitch (B,))``, -inf where a member had no finite attitude in it."""
+
+    def __init__(self, batch: int = 1) -> None:
+        self.batch = int(batch)
+        self.bins: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.latest: tuple[float, float] | None = None
+        """B = 1: the latest finite |roll|, |pitch| (deg)."""
 
     def update(self, telemetry_s: float, q_ned_to_frd: Any) -> None:
+        """One deck (B = 1): its attitude (4,) at ``telemetry_s``; a non-finite one is left out."""
         roll, pitch, _ = frames.euler_from_quat(np.asarray(q_ned_to_frd, dtype=float))
         r, p = abs(math.degrees(float(roll))), abs(math.degrees(float(pitch)))
         if not math.isfinite(r + p):
             return
         self.latest = (r, p)
+        self._add(telemetry_s, np.array([r]), np.array([p]))
+
+    def update_batch(self, telemetry_s: float, q_ned_to_frd: Any) -> None:
+        """B decks: their attitudes (B, 4) at ``telemetry_s``; a member's non-finite one is left out."""
+        roll, pitch, _ = frames.euler_from_quat(np.asarray(q_ned_to_frd, dtype=float).reshape(self.batch, 4))
+        r, p = np.abs(np.degrees(roll)), np.abs(np.degrees(pitch))
+        ok = np.isfinite(r + p)
+        if not ok.all():
+            r, p = np.where(ok, r, -np.inf), np.where(ok, p, -np.inf)
+        self._add(telemetry_s, r, p)
+
+    def _add(self, telemetry_s: float, r: np.ndarray, p: np.ndarray) -> None:
         k = int(math.floor(telemetry_s / TILT_BIN_S))
         old = self.bins.get(k)
-        self.bins[k] = (r, p) if old is None else (max(old[0], r), max(old[1], p))
+        self.bins[k] = (r, p) if old is None else (np.maximum(old[0], r), np.maximum(old[1], p))
         if len(self.bins) > TILT_HISTORY_S / TILT_BIN_S:
             for j in [j for j in self.bins if j < k - TILT_HISTORY_S / TILT_BIN_S]:
                 del self.bins[j]
 
-    def peak(self, telemetry_s: float, window_s: float) -> tuple[float, float] | None:
-        """The largest |roll| and |pitch| (deg) over the last ``window_s`` (whole bins), None if none."""
+    def peaks(self, telemetry_s: float, window_s: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """The largest |roll| and |pitch| (deg, (B,) each) over the last ``window_s`` (whole
+        bins; -inf for a member with none), None if no bin."""
         k0 = int(math.floor((telemetry_s - window_s) / TILT_BIN_S))
         vals = [v for j, v in self.bins.items() if j >= k0]
         if not vals:
             return None
-        return max(v[0] for v in vals), max(v[1] for v in vals)
+        if len(vals) == 1:
+            return vals[0]
+        return np.max([v[0] for v in vals], axis=0), np.max([v[1] for v in vals], axis=0)
+
+    def peak(self, telemetry_s: float, window_s: float) -> tuple[float, float] | None:
+        """One deck (B = 1): the largest |roll| and |pitch| (deg) over the last ``window_s``
+        (whole bins), None if none."""
+        pk = self.peaks(telemetry_s, window_s)
+        if pk is None or not math.isfinite(float(pk[0][0])):
+            return None
+        return float(pk[0][0]), float(pk[1][0])
 
 
 TILT_BIN_S = 0.5
@@ -370,19 +413,39 @@ TILT_HISTORY_S = 60.0
 """History of the deck tilt's peaks kept (s): the longest ``deck_limit_window_s``."""
 
 
+def _limits_text(roll_deg: float, pitch_deg: float, max_roll_deg: float, max_pitch_deg: float) -> str:
+    out = []
+    if 0.0 < max_roll_deg < roll_deg:
+        out.append(f"roll {roll_deg:.1f} deg > {max_roll_deg:g}")
+    if 0.0 < max_pitch_deg < pitch_deg:
+        out.append(f"pitch {pitch_deg:.1f} deg > {max_pitch_deg:g}")
+    return ", ".join(out)
+
+
+def deck_limits_reasons(monitor: DeckTiltMonitor, telemetry_s: float, max_roll_deg: float, max_pitch_deg: float,
+                        window_s: float) -> list[str]:
+    """The deck limits (ship-helicopter operating limits' style) of the monitor's B decks: per
+    member a non-empty reason when the deck's largest |roll| over the last ``window_s`` exceeds
+    ``max_roll_deg`` or its |pitch| ``max_pitch_deg`` (0: that limit is off); empty while within
+    them or with no deck attitude."""
+    b = monitor.batch
+    if max_roll_deg <= 0.0 and max_pitch_deg <= 0.0:
+        return [""] * b
+    pk = monitor.peaks(telemetry_s, window_s)
+    if pk is None:
+        return [""] * b
+    over = np.zeros(b, dtype=bool)
+    if max_roll_deg > 0.0:
+        over |= pk[0] > max_roll_deg
+    if max_pitch_deg > 0.0:
+        over |= pk[1] > max_pitch_deg
+    out = [""] * b
+    for i in np.flatnonzero(over):
+        out[i] = _limits_text(float(pk[0][i]), float(pk[1][i]), max_roll_deg, max_pitch_deg)
+    return out
+
+
 def deck_limits_reason(monitor: DeckTiltMonitor, telemetry_s: float, max_roll_deg: float, max_pitch_deg: float,
                        window_s: float) -> str:
-    """The deck limits (ship-helicopter operating limits' style): a non-empty reason when the
-    deck's largest |roll| over the last ``window_s`` exceeds ``max_roll_deg`` or its |pitch|
-    ``max_pitch_deg`` (0: that limit is off); empty while within them or with no deck attitude."""
-    if max_roll_deg <= 0.0 and max_pitch_deg <= 0.0:
-        return ""
-    pk = monitor.peak(telemetry_s, window_s)
-    if pk is None:
-        return ""
-    out = []
-    if 0.0 < max_roll_deg < pk[0]:
-        out.append(f"roll {pk[0]:.1f} deg > {max_roll_deg:g}")
-    if 0.0 < max_pitch_deg < pk[1]:
-        out.append(f"pitch {pk[1]:.1f} deg > {max_pitch_deg:g}")
-    return ", ".join(out)
+    """:func:`deck_limits_reasons` of one deck (the daemon's, B = 1)."""
+    return deck_limits_reasons(monitor, telemetry_s, max_roll_deg, max_pitch_deg, window_s)[0]

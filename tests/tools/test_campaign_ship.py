@@ -11,7 +11,12 @@ import numpy as np
 import pytest
 
 from companion import frames
-from companion.deck_source import DeckTiltMonitor, VelocityDerivative, deck_limits_reason
+from companion.deck_source import (
+    DeckTiltMonitor,
+    VelocityDerivative,
+    deck_limits_reason,
+    deck_limits_reasons,
+)
 from companion.profile import load_profile
 from companion.statemachine import Inputs, Phase, transition
 from tools import campaign as cp
@@ -80,39 +85,50 @@ def _random_deck(rng, n, b, amp_deg):
 
 
 def test_deck_limits_per_member_are_the_daemons_monitor():
+    """The campaign's deck limits are the daemon's monitor at B members: equal to B one-deck
+    monitors member by member (a non-finite attitude of one member left out of its peaks only)."""
     rng = np.random.default_rng(7001)
     n, b, dt = 900, 5, 0.02
     q = _random_deck(rng, n, b, 6.0)
-    peaks = cs.DeckTiltPeaks(b, 5.0, 3.0, 4.0)
+    q[100:140, 2] = np.nan  # member 2's deck attitude lost for 0.8 s
+    batch = DeckTiltMonitor(b)
     mons = [DeckTiltMonitor() for _ in range(b)]
     seen = set()
     for k in range(n):
         t = 3.0 + k * dt
-        peaks.update(t, q[k])
-        got = peaks.reasons(t)
+        batch.update_batch(t, q[k])
+        got = deck_limits_reasons(batch, t, 5.0, 3.0, 4.0)
         for i in range(b):
             mons[i].update(t, q[k, i])
             want = deck_limits_reason(mons[i], t, 5.0, 3.0, 4.0)
             assert got[i] == want, (k, i)
+            one, pk = mons[i].peak(t, 4.0), batch.peaks(t, 4.0)
+            assert one is not None and pk is not None and (pk[0][i], pk[1][i]) == one
             seen.add(bool(want))
     assert seen == {True, False}  # both within and beyond the limits occurred
-    assert cs.DeckTiltPeaks(b, 0.0, 0.0, 10.0).reasons(1.0) == [""] * b
+    assert deck_limits_reasons(DeckTiltMonitor(b), 1.0, 5.0, 3.0, 10.0) == [""] * b  # no attitude yet
+    assert deck_limits_reasons(batch, 1.0, 0.0, 0.0, 10.0) == [""] * b  # no limits
 
 
 def test_pad_acceleration_per_member_is_the_daemons_derivative():
+    """The campaign's pad acceleration is the daemon's estimate at B members: equal to B one-pad
+    estimates on ODOMETRY's microseconds (None at the first sample and after a gap, as the daemon's)."""
     rng = np.random.default_rng(7002)
     b, dt = 3, 0.02
-    est = cs.PadAccelEstimate(0.1, b)
+    est = VelocityDerivative(0.1, b)
     one = [VelocityDerivative(0.1) for _ in range(b)]
+    a = None
     for k in range(200):
-        t = k * dt
+        t = k * dt + (1.0 if k >= 120 else 0.0)  # a 1 s gap restarts both
         v = np.stack([5.0 * np.cos(0.7 * t + rng.uniform(0, 0.01, b)), 2.0 * np.sin(1.3 * t) * np.ones(b),
                       0.3 * np.ones(b)], axis=1)
-        a = est.update(t, v)
+        a = est.update_batch(t, v)
         for i in range(b):
             w = one[i].update(int(round(t * 1e6)), v[i])
-            np.testing.assert_allclose(a[i], np.zeros(3) if w is None else w, atol=1e-6)
-    assert abs(a[0, 0]) > 0.5 and a[0, 2] == 0.0  # it does estimate; the vertical is left out
+            assert (a is None) == (w is None), k
+            if w is not None:
+                np.testing.assert_allclose(a[i], w, atol=1e-9)
+    assert a is not None and abs(a[0, 0]) > 0.5 and a[0, 2] == 0.0  # it does estimate; the vertical is left out
 
 
 def test_wave_off_causes_read_the_state_machines_reasons():
@@ -171,6 +187,11 @@ def test_ship_metrics_against_a_direct_computation():
     assert math.isnan(m["deck_roll_at_touchdown_deg"][1])
     assert bool(m["deck_over_limits_at_touchdown"][0]) == (abs(math.degrees(roll[300, 0])) > 3.0)
     assert not m["deck_over_limits_at_touchdown"][2]  # a strike in TRACK is no touchdown
+    # the window of the UDP measurements: 2 s after the transfer's end (tick 80 + 100 ticks)
+    m2 = cs.ship_metrics(t, phase, e1, lat, target, over, roll, pitch, contact, 3.0, 0.0, settle_s=2.0)
+    assert m2["lateral_error_p99_m"][0] == pytest.approx(np.percentile(lat[180:301, 0], 99))
+    assert math.isnan(m2["lateral_error_p99_m"][2])  # member 2 touched before it settled
+    assert m2["lateral_target_error_p99_m"][0] == m["lateral_target_error_p99_m"][0]
 
 
 def _ship_rows(n=40, seed=7004):
@@ -283,3 +304,38 @@ def test_plot_ship_still_draws_the_track_and_the_six_motions(tmp_path, capsys):
         assert (tmp_path / name).stat().st_size > 5000
     assert "roll std" in capsys.readouterr().out
     assert main(["--ship", "tanker", "--seconds", "1", "--out", str(tmp_path)]) == 2
+
+
+def test_a_member_that_landed_leaves_the_others_their_pad_feed_forward():
+    """The campaign's beam-sea lateral error (issue 13): the procedure's batch measurement drops the
+    deck attitude and the pad acceleration of every member once one is not live (landed, DONE);
+    the batch puts back each live member's own, as the daemon flying it alone would have them."""
+    from companion.approach import PadAccelLead
+    from companion.control.law import Measurement
+    from companion.params import load_vehicle
+    from companion.procedure import LandingProcedure
+
+    prof = load_profile(cp.__path__[0] + "/ship_profile.yaml")
+    proc = LandingProcedure(prof, load_vehicle(), 2, Phase.TRACK)
+    q = frames.quat_from_euler(np.radians([3.0, -2.0]), np.radians([1.0, 0.5]), np.radians([10.0, 20.0]))
+    acc = np.array([[0.3, -0.8, 0.0], [0.1, 0.2, 0.0]])
+    meas = Measurement(np.zeros((2, 3)), np.zeros((2, 3)), np.tile([1.0, 0, 0, 0], (2, 1)), np.ones((2, 3)),
+                       np.zeros((2, 3)), q, acc)
+    cm, live = proc.measurement(meas, np.ones(2, dtype=bool))
+    assert cm is meas and cs.keep_live_deck(cm, meas, live) is meas  # all live: untouched
+    proc.set_phase(1, Phase.DONE)
+    cm, live = proc.measurement(meas, np.ones(2, dtype=bool))
+    assert live.tolist() == [True, False] and cm.pad_accel_ned_m_s2 is None  # what the procedure gives
+    fixed = cs.keep_live_deck(cm, meas, live)
+    np.testing.assert_array_equal(fixed.pad_accel_ned_m_s2, [acc[0], [0.0, 0.0, 0.0]])
+    np.testing.assert_array_equal(fixed.pad_q_ned_to_frd[0], q[0])
+    assert np.isnan(fixed.pad_q_ned_to_frd[1]).all()
+    np.testing.assert_array_equal(fixed.pad_pos_ned_m, cm.pad_pos_ned_m)  # the frozen pad kept
+    # the lead: a member that is not live restarts, as the daemon's does without a pad acceleration
+    lead, one = PadAccelLead(0.3, 2), PadAccelLead(0.3, 1)
+    for k, (lv, a) in enumerate([(True, 0.0), (True, 0.5), (False, 0.0), (True, 1.0), (True, 1.2)]):
+        t = 0.02 * k
+        lead.update(t, np.array([[a, 0, 0], [a, 0, 0]]), np.array([True, lv]))
+        one.update(t, np.array([[a, 0, 0]]) if lv else None)
+        assert lead.accel_m_s2[1].tolist() == one.accel_m_s2[0].tolist(), k
+    assert lead.accel_m_s2[0, 0] > one.accel_m_s2[0, 0] > 0.0  # the live member kept its rate

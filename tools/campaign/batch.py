@@ -29,14 +29,14 @@ import numpy as np
 from companion.constants import KNOT_M_S
 from companion.control.baseline import PIDGains, make_controller
 from companion.control.law import Measurement
+from companion.deck_source import DeckTiltMonitor, VelocityDerivative, deck_limits_reasons
 from companion.gainfile import GainSet, load_gain_file
 from companion.params import load_vehicle
 from companion.profile import load_profile
 from tools.campaign.history import TickHistory
 from tools.campaign.sequencer import BatchLanding
 from tools.campaign.ship import (
-    DeckTiltPeaks,
-    PadAccelEstimate,
+    keep_live_deck,
     ship_metrics,
     ship_row_values,
     wave_heading_deg,
@@ -128,6 +128,8 @@ def run_batch(task: BatchTask, progress: Callable[[float], None] | None = None) 
         t_prev = t
         c0 = time.perf_counter()
         cm, live = seq.proc.measurement(meas, seq.deck_ok)
+        if deck is not None:  # each member's deck attitude and pad acceleration (tools.campaign.ship)
+            cm = keep_live_deck(cm, meas, live)
         ref = seq.proc.reference(t, cm)
         cmd = ctrl.update(t, cm, ref)
         c1 = time.perf_counter()
@@ -207,25 +209,29 @@ def _track_mean(e1_m: np.ndarray, phase: np.ndarray) -> float:
 
 class ShipDeck:
     """What the batch adds with a ship underway (:mod:`tools.campaign.ship`): the pad's acceleration
-    the profile's deck source gives and the deck limits per member."""
+    the profile's deck source gives and the deck limits per member, by the daemon's own classes
+    (:mod:`companion.deck_source`) at B members."""
 
     def __init__(self, profile: LandingProfile, batch: int) -> None:
-        self.accel = PadAccelEstimate(profile.odometry_accel_filter_s, batch) \
+        self.profile = profile
+        self.accel = VelocityDerivative(profile.odometry_accel_filter_s, batch) \
             if profile.odometry_accel_filter_s > 0.0 else None
         self.follow_target = profile.deck_source != "odometry"
-        self.tilt = DeckTiltPeaks(batch, profile.deck_max_roll_deg, profile.deck_max_pitch_deg,
-                                  profile.deck_limit_window_s)
+        self.tilt = DeckTiltMonitor(batch)
+        self.limits_on = profile.deck_max_roll_deg > 0.0 or profile.deck_max_pitch_deg > 0.0
 
     def pad_accel(self, t: float, md: DeckMeasurement) -> np.ndarray | None:
+        """ODOMETRY's estimate (None until two samples, as the daemon's), or FOLLOW_TARGET's."""
         if self.accel is not None:
-            return self.accel.update(t, md.pad_vel_ned_m_s)
+            return self.accel.update_batch(t, md.pad_vel_ned_m_s)
         return md.pad_accel_ned_m_s2 if self.follow_target else None
 
     def limits(self, t: float, q_ned_to_deck: np.ndarray | None) -> list[str] | None:
-        if not self.tilt.enabled or q_ned_to_deck is None:
+        if not self.limits_on or q_ned_to_deck is None:
             return None
-        self.tilt.update(t, q_ned_to_deck)
-        return self.tilt.reasons(t)
+        self.tilt.update_batch(t, q_ned_to_deck)
+        p = self.profile
+        return deck_limits_reasons(self.tilt, t, p.deck_max_roll_deg, p.deck_max_pitch_deg, p.deck_limit_window_s)
 
 
 def _ship_columns(task: BatchTask, profile: LandingProfile, series: LandingSeries, ship: dict[str, np.ndarray],
@@ -238,7 +244,7 @@ def _ship_columns(task: BatchTask, profile: LandingProfile, series: LandingSerie
     out["wave_heading_deg"] = wave_heading_deg(task.wave_heading)
     out.update(ship_metrics(series.time_s, series.phase, series.e1_m, series.lateral_error_m, ship["target_m"],
                             ship["over_pad"], ship["deck_roll_rad"], ship["deck_pitch_rad"], contacts.time_s,
-                            profile.deck_max_roll_deg, profile.deck_max_pitch_deg))
+                            profile.deck_max_roll_deg, profile.deck_max_pitch_deg, profile.transfer_settle_s))
     out["deck_max_roll_deg"] = float(profile.deck_max_roll_deg)
     out["deck_max_pitch_deg"] = float(profile.deck_max_pitch_deg)
     out.update(wave_off_causes(seq.transitions, b))

@@ -14,14 +14,14 @@ What the batch feeds the controller in ship mode (the daemon's ODOMETRY path, pe
   the deck's attitude (ODOMETRY's ``q``), which the procedure's heading alignment and the deck
   limits read;
 * the pad's acceleration: with the profile's ``odometry_accel_filter_s`` > 0 the daemon's estimate
-  from successive ODOMETRY velocities (:class:`PadAccelEstimate`, the vectorised
-  :class:`companion.deck_source.VelocityDerivative`); else, with ``deck_source`` ``beacon`` or
-  ``auto``, the world's (FOLLOW_TARGET's); else none. The beacon's own rate, extrapolation and
-  global-to-local conversion are not flown in-process (the UDP tests do).
+  from successive ODOMETRY velocities (:class:`companion.deck_source.VelocityDerivative`, the
+  daemon's own class at B members: ``tools/campaign/batch.py`` ``ShipDeck``); else, with
+  ``deck_source`` ``beacon`` or ``auto``, the world's (FOLLOW_TARGET's); else none. The beacon's own
+  rate, extrapolation and global-to-local conversion are not flown in-process (the UDP tests do).
 
-The deck limits (:class:`DeckTiltPeaks`) are :class:`companion.deck_source.DeckTiltMonitor` and
-:func:`companion.deck_source.deck_limits_reason` for B members at once: the largest |roll| and
-|pitch| per 0.5 s bin over the profile's window, compared with its limits.
+The deck limits are the daemon's own :class:`companion.deck_source.DeckTiltMonitor` and
+:func:`companion.deck_source.deck_limits_reasons` at B members: the largest |roll| and |pitch| per
+0.5 s bin over the profile's window, compared with its limits.
 
 The figures (:func:`ship_metrics`), per landing, against the MOVING pad: the lateral distance of
 the centre of mass from the pad's centre at the last tick before the first contact (the paper's
@@ -35,6 +35,7 @@ profile's limits; the wave-offs by cause (:data:`WAVE_OFF_CAUSES`, from the stat
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -42,7 +43,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from companion import frames
+from companion.control.law import Measurement
 from tools.landing_metrics import DESCEND, HOVER_CODES, TRACK
 
 Array = NDArray[np.float64]
@@ -88,93 +89,26 @@ def wave_heading_deg(name: str) -> float:
     return v
 
 
-class PadAccelEstimate:
-    """:class:`companion.deck_source.VelocityDerivative` for B members sampled together: the
-    difference quotient of the pad's velocity, low-passed with ``tau_s``; vertical 0; zero until
-    two samples (the daemon's None: no feed-forward)."""
+def keep_live_deck(cm: Measurement, meas: Measurement, live: NDArray[np.bool_]) -> Measurement:
+    """The procedure's measurement of a batch (``cm``, from ``meas``) with each member's deck
+    attitude and pad acceleration as the daemon would give that member alone.
 
-    def __init__(self, tau_s: float, batch: int) -> None:
-        self.tau_s = float(tau_s)
-        self._t: float | None = None
-        self._v = np.zeros((int(batch), 3))
-        self.accel_ned_m_s2 = np.zeros((int(batch), 3))
-
-    def update(self, t_s: float, vel_ned_m_s: Array) -> Array:
-        v = np.asarray(vel_ned_m_s, dtype=float)
-        t0, self._t = self._t, float(t_s)
-        v0, self._v = self._v, v.copy()
-        if t0 is None or not 0.0 < t_s - t0 <= 1.0:
-            self.accel_ned_m_s2 = np.zeros_like(v)
-            return self.accel_ned_m_s2.copy()
-        dt = t_s - t0
-        k = dt / (self.tau_s + dt)
-        a = self.accel_ned_m_s2.copy()
-        a[:, :2] += k * ((v[:, :2] - v0[:, :2]) / dt - a[:, :2])
-        self.accel_ned_m_s2 = a
-        return a.copy()
-
-
-BIN_S = 0.5
-"""The bin of the tilt peaks (s): :data:`companion.deck_source.TILT_BIN_S`."""
-
-
-class DeckTiltPeaks:
-    """The deck limits of B members: per :data:`BIN_S` bin the largest |roll| and |pitch| (deg)
-    of the deck attitudes seen, over the last ``window_s``; :meth:`reasons` gives
-    :func:`companion.deck_source.deck_limits_reason`'s text per member ("" within the limits)."""
-
-    def __init__(self, batch: int, max_roll_deg: float, max_pitch_deg: float, window_s: float) -> None:
-        self.max_roll_deg = float(max_roll_deg)
-        self.max_pitch_deg = float(max_pitch_deg)
-        self.window_s = float(window_s)
-        self.n_bins = int(math.ceil(window_s / BIN_S)) + 2
-        self.roll = np.full((self.n_bins, int(batch)), -np.inf)
-        self.pitch = np.full((self.n_bins, int(batch)), -np.inf)
-        self.bin_id = np.full(self.n_bins, -(10**9), dtype=np.int64)
-
-    @property
-    def enabled(self) -> bool:
-        return self.max_roll_deg > 0.0 or self.max_pitch_deg > 0.0
-
-    def update(self, t_s: float, q_ned_to_deck: Array) -> None:
-        roll, pitch, _ = frames.euler_from_quat(np.asarray(q_ned_to_deck, dtype=float))
-        r, p = np.abs(np.degrees(roll)), np.abs(np.degrees(pitch))
-        k = int(math.floor(t_s / BIN_S))
-        j = k % self.n_bins
-        if self.bin_id[j] != k:
-            self.bin_id[j] = k
-            self.roll[j] = -np.inf
-            self.pitch[j] = -np.inf
-        ok = np.isfinite(r + p)
-        self.roll[j] = np.where(ok, np.maximum(self.roll[j], r), self.roll[j])
-        self.pitch[j] = np.where(ok, np.maximum(self.pitch[j], p), self.pitch[j])
-
-    def peaks(self, t_s: float) -> tuple[Array, Array]:
-        """The largest |roll| and |pitch| (deg) over the window's whole bins (-inf: none)."""
-        k0 = int(math.floor((t_s - self.window_s) / BIN_S))
-        sel = self.bin_id >= k0
-        if not sel.any():
-            b = self.roll.shape[1]
-            return np.full(b, -np.inf), np.full(b, -np.inf)
-        return self.roll[sel].max(axis=0), self.pitch[sel].max(axis=0)
-
-    def reasons(self, t_s: float) -> list[str]:
-        """Per member: "" within the limits (or none set), else the reason, as the daemon words it."""
-        b = self.roll.shape[1]
-        if not self.enabled:
-            return [""] * b
-        pr, pp = self.peaks(t_s)
-        over_r = (self.max_roll_deg > 0.0) & (pr > self.max_roll_deg)
-        over_p = (self.max_pitch_deg > 0.0) & (pp > self.max_pitch_deg)
-        out = [""] * b
-        for i in np.flatnonzero(over_r | over_p):
-            parts = []
-            if over_r[i]:
-                parts.append(f"roll {pr[i]:.1f} deg > {self.max_roll_deg:g}")
-            if over_p[i]:
-                parts.append(f"pitch {pp[i]:.1f} deg > {self.max_pitch_deg:g}")
-            out[i] = ", ".join(parts)
-        return out
+    :meth:`companion.procedure.LandingProcedure.measurement` puts the frozen pad in for the members
+    whose pad is not live (DONE, HOLD, ...) and rebuilds the measurement without the deck attitude
+    and the pad acceleration: right for the daemon's one member (not live: no feed-forward, no
+    heading turn), but in a batch it took them from EVERY member as soon as one had landed, so the
+    late landings flew without the pad's acceleration (the campaign's beam-sea lateral error of
+    0.3-0.6 m that the UDP runs never showed). Here the live members keep theirs; the others get a
+    NaN attitude (the heading alignment and the ship's heading leave them alone) and a zero
+    acceleration (no feed-forward; :class:`companion.approach.PadAccelLead` restarts them)."""
+    if cm is meas or (meas.pad_q_ned_to_frd is None and meas.pad_accel_ned_m_s2 is None):
+        return cm
+    lv = np.asarray(live, dtype=bool)[:, None]
+    q = meas.pad_q_ned_to_frd
+    a = meas.pad_accel_ned_m_s2
+    return dataclasses.replace(
+        cm, pad_q_ned_to_frd=None if q is None else np.where(lv, np.asarray(q, dtype=float), np.nan),
+        pad_accel_ned_m_s2=None if a is None else np.where(lv, np.asarray(a, dtype=float), 0.0))
 
 
 def wave_off_causes(transitions: Sequence[tuple[float, int, str, str, str]], batch: int) -> dict[str, NDArray[Any]]:
@@ -195,17 +129,25 @@ def wave_off_causes(transitions: Sequence[tuple[float, int, str, str, str]], bat
 
 def ship_metrics(time_s: Array, phase: NDArray[np.int8], e1_m: Array, lateral_m: Array, target_m: Array,
                  over_pad: NDArray[np.bool_], deck_roll_rad: Array, deck_pitch_rad: Array,
-                 contact_time_s: Array, max_roll_deg: float, max_pitch_deg: float) -> dict[str, NDArray[Any]]:
+                 contact_time_s: Array, max_roll_deg: float, max_pitch_deg: float,
+                 settle_s: float = 0.0) -> dict[str, NDArray[Any]]:
     """The figures of the module docstring for B landings (arrays (n,) and (n, B); (B,) out).
 
     ``lateral_m``: the distance from the pad's centre; ``target_m``: from the lateral reference;
-    ``over_pad``: the reference offset is zero (the vehicle is meant to be over the pad)."""
+    ``over_pad``: the reference offset is zero (the vehicle is meant to be over the pad);
+    ``settle_s``: the station-keeping figure leaves out the first ``settle_s`` of each stretch over
+    the pad (the profile's ``transfer_settle_s``: the window of the UDP measurements, docs/control.md
+    section 11, from the end of the transfer plus 2 s to the first contact)."""
     t = np.asarray(time_s, dtype=float)[:, None]
     n, b = e1_m.shape
     td = np.isfinite(contact_time_s)
     before = t < np.where(td, contact_time_s, np.inf)[None, :]
     tracking = ((phase == TRACK) | (phase == DESCEND)) & before
     station = tracking & ((phase == DESCEND) | over_pad)
+    if settle_s > 0.0 and n:  # time since the start of each stretch of station ticks
+        starts = station & ~np.vstack([np.zeros((1, b), dtype=bool), station[:-1]])
+        first = np.maximum.accumulate(np.where(starts, np.arange(n)[:, None], 0), axis=0)
+        station = station & (t - t[first, 0] >= settle_s - 1e-9)
 
     def p99(x: Array, sel: NDArray[np.bool_]) -> Array:
         out = np.full(b, np.nan)

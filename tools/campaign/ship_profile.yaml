@@ -101,7 +101,8 @@ touchdown_tolerance_m_s: 0.005
 touchdown_max_closing_m_s: 0.12
 touchdown_contact_spread_s: 0.0
 touchdown_press_after_s: 1.0
-touchdown_press_margin_m: 0.02
+touchdown_press_margin_m: 0.0    # as the paper's profile (predicted rule only)
+touchdown_touch_force_m_s2: 0.6
 deck_predictor: [0.2, 8, 40.0]  # sample (s), AR order, history (s)
 
 # --- the ship underway (issue 13) ---
