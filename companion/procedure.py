@@ -299,7 +299,7 @@ class LandingProcedure:
         ``x <- x + k (x_new - x)``, k = min(1, dt / tau). B = 1: :meth:`_accumulate_one`, floats."""
         hi = getattr(getattr(self.law, "state", None), "heave_integral_m_s2", 0.0)  # law: enter()'s
         if self.td is not None:  # the touchdown rule: wait in the hold, commit
-            self.td.step(t, dt, self.codes == _DESCEND, t - self.track_t0, self._descent, cmd.e1_m, cmd.e2_m_s, self._push_f)
+            self.td.step(t, dt, self.codes == _DESCEND, t - self.track_t0, self._descent, cmd.e1_m, cmd.e2_m_s, self._push_f, hi)
         if self.b == 1 and self.single_path:
             self._accumulate_one(t, dt, meas, cmd, live, float(np.ravel(hi)[0]))
             return
@@ -410,7 +410,7 @@ class LandingProcedure:
         self.law = controller
         p = self.p
         if self.td is not None and phase in (Phase.CLIMB, Phase.TRACK, Phase.WAVE_OFF, Phase.LINK_LOST):
-            self.td.restart(i, controller.k if phase is Phase.TRACK else None)
+            self.td.restart(i, tdr.law_gains(controller) if phase is Phase.TRACK else None)
         if phase is Phase.CLIMB:
             self.attempts[i] += 1
             self._start_climb(i, t, p.hover_height_m, meas, live=bool(deck_ok))

@@ -61,7 +61,7 @@ touchdown_height_m: 0.25        # contact zone: landing gear 0.15 m (0.20 m at t
 touchdown_force_m_s2: 2.5       # contact: the pad pushes with > 0.25 g (hover-thrust error and ground effect stay below)
 touchdown_confirm_s: 0.1
 touchdown_filter_s: 0.1         # low-pass of the contact observer and of the height above the pad (deck noise sigma 0.047 m)
-final_sink_height_m: 0.25       # below pad + 0.25 m eq. 33 (0.07 m/s there, stopping at Hf) gives way to a steady sink
+final_sink_height_m: 0.28       # beyond: the hold 3 cm higher than the paper's 0.25 (a sea-state-6 deck rising into the stop touched before the commit: docs/control.md section 10)
 final_sink_rate_m_s: 0.15
 final_sink_accel_m_s2: 0.5
 touchdown_idle_s: 0.5
@@ -100,4 +100,6 @@ touchdown_contact_spread_s: 0.0
 touchdown_press_after_s: 1.0
 touchdown_press_margin_m: 0.0    # predicted: press at the estimated pad height (0.02 pressed before a low sea's contact: docs/control.md section 10)
 touchdown_touch_force_m_s2: 0.6  # predicted: press as soon as the detector's push shows the touch (before contact it stayed under 0.3 at sea state 3)
+touchdown_touch_sigma: 3.0       # predicted: ... and at least 3x the push's rms before the commit (sea state 6's gusts: rms 0.44, the 0.6 pressed before contact)
+touchdown_speed_gain_1_s: 5.0    # predicted: after the commit the reference follows the heave rate error's slow part (the closing speed loses it)
 deck_predictor: [0.2, 8, 40.0]  # sample (s), AR order, history (s)

@@ -96,4 +96,6 @@ touchdown_contact_spread_s: 0.0
 touchdown_press_after_s: 1.0
 touchdown_press_margin_m: 0.0    # predicted: press at the estimated pad height (0.02 pressed before a low sea's contact: docs/control.md section 10)
 touchdown_touch_force_m_s2: 0.6  # predicted: press as soon as the detector's push shows the touch (before contact it stayed under 0.3 at sea state 3)
+touchdown_touch_sigma: 3.0       # predicted only (this profile flies sink): the touch threshold >= 3x the push's rms before the commit
+touchdown_speed_gain_1_s: 5.0    # predicted only: the reference's speed correction after the commit (docs/control.md section 10)
 deck_predictor: [0.2, 8, 40.0]  # sample (s), AR order, history (s)

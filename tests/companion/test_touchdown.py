@@ -128,9 +128,12 @@ def test_state_machine_waves_off_on_a_missed_window_and_counts_the_wait_out():
 
 
 @pytest.mark.slow
-def test_procedure_with_the_rule_float_path_equals_the_arrays():
+@pytest.mark.parametrize("beyond", [False, True])
+def test_procedure_with_the_rule_float_path_equals_the_arrays(beyond):
     """A B = 1 landing procedure with the rule on, through TRACK and DESCEND on a heaving deck:
-    the daemon's float path (reference, accumulate) equals the array code, and the rule commits."""
+    the daemon's float path (reference, accumulate) equals the array code, and the rule commits.
+    ``beyond``: with the integral gain file (the forecast's third state), the touch threshold
+    from the push's noise and the reference's speed correction."""
     import dataclasses
     import sys
     from pathlib import Path
@@ -149,12 +152,18 @@ def test_procedure_with_the_rule_float_path_equals_the_arrays():
     veh = load_vehicle()
     prof = dataclasses.replace(load_profile(), touchdown_rule="predicted",
                                track_duration_s=30.0, descent_duration_s=10.0)
+    gains = paper_gains()
+    if beyond:
+        from companion.gainfile import load_gain_file
+
+        prof = dataclasses.replace(prof, touchdown_touch_sigma=3.0, touchdown_speed_gain_1_s=5.0)
+        gains = load_gain_file(Path(__file__).resolve().parents[2] / "gains/files/ss6_beyond.yaml")
     tm = ThrustMapping(AutopilotKind.PX4, veh.mass_kg, 0.5)
     runs = []
     for single in (True, False):
         proc = LandingProcedure(prof, veh, 1, Phase.TRACK)
         proc.single_path = single
-        ctl = LandingController(paper_gains(), veh, prof, tm)
+        ctl = LandingController(gains, veh, prof, tm)
         ctl.single_path = single
         rows = []
         h, v = 10.0, 0.0
@@ -180,6 +189,8 @@ def test_procedure_with_the_rule_float_path_equals_the_arrays():
         runs.append(rows)
     assert np.array_equal(np.array(runs[0]), np.array(runs[1]), equal_nan=True)
     assert np.isfinite(runs[0][-1][4])  # committed
+    if beyond:
+        assert len(proc.td.k) == 3 and proc.td.k[2] == gains.k_integral
 
 
 class _Descent:
@@ -212,3 +223,97 @@ def test_a_touch_seen_by_the_detectors_push_presses_at_once(touch, push, pressed
     else:
         h, hr, ha = proc.reference(t_rel + 0.5, np.array([True]), np.zeros(1), np.zeros(1), np.zeros(1), desc)
         assert float(hr[0]) == pytest.approx(-VS)
+
+
+def _euler_oracle(m, e0, u, t_s, dt=1e-5):
+    """Fine Euler integration of x_dot = m x + u (u constant)."""
+    x = np.array(e0, dtype=float)
+    for _ in range(int(round(t_s / dt))):
+        x = x + dt * (m @ x + u)
+    return x
+
+
+@pytest.mark.parametrize("kv", [0.0, 5.0])
+def test_error_propagator_with_integral_action_and_the_speed_correction(kv):
+    """Three gains (K_3: the integrator, section 9) and the reference's speed correction k_v:
+    ``(Phi, Gamma)`` against a fine Euler integration of the continuous system."""
+    k = (-26.5, -19.0, -14.0)
+    phi, gam = error_propagator(k, 0.2, kv)
+    n = 4 if kv else 3
+    assert phi.shape == (n, n) and gam.shape == (n,)
+    m = np.zeros((n, n))
+    m[0, 1] = 1.0
+    m[1, 0], m[1, 1], m[1, 2] = k[0], k[1], 1.0
+    m[2, 0] = k[2]
+    if kv:
+        m[3, 1] = m[3, 3] = -kv
+    u = np.zeros(n)
+    u[1] = -1.0
+    e0 = np.array([0.05, -0.1, 0.3, 0.02][:n])
+    np.testing.assert_allclose(phi @ e0, _euler_oracle(m, e0, 0.0 * u, 0.2), atol=1e-4)
+    np.testing.assert_allclose(gam, _euler_oracle(m, np.zeros(n), u, 0.2), atol=1e-4)
+    # two gains and no correction: the 2 x 2 of the paper's law, as before
+    assert error_propagator(k[:2], 0.2)[0].shape == (2, 2)
+
+
+@pytest.mark.parametrize("rms, pressed", [(0.065, True), (0.44, False)])
+def test_the_touch_threshold_rises_with_the_pushs_noise_before_the_commit(rms, pressed):
+    """``touch_sigma = 3``: the push's rms over the descent before the commit sets the threshold
+    (max(0.6, 3 rms)); a push of 0.7 presses in a calm sea (rms 0.065, sea state 3's) and not in
+    sea state 6's gusts (rms 0.44: threshold 1.32)."""
+    from companion.control.touchdown import TouchdownProcedure
+
+    proc = TouchdownProcedure(_params(touch_force_m_s2=0.6, touch_sigma=3.0, press_after_s=100.0), 1)
+    desc = _Descent()
+    rng = np.random.default_rng(3)
+    t_rel = 0.2
+    for _ in range(2000):  # 40 s of the hold, not committed: the rms is learnt (5 s mean square)
+        push = rng.choice([-rms, rms])
+        proc.step(0.0, 0.02, np.array([True]), np.array([t_rel]), desc, np.array([0.0]), np.array([0.0]),
+                  np.array([push]))
+        proc.commit_rel[0] = np.nan
+        t_rel += 0.02
+    assert math.sqrt(proc.push_ms[0]) == pytest.approx(rms, rel=1e-6)
+    proc.commit_rel[0] = t_rel - 1.0
+    proc.step(0.0, 0.02, np.array([True]), np.array([t_rel]), desc, np.array([0.05]), np.array([0.0]), np.array([0.7]))
+    assert (not math.isnan(proc.press_rel[0])) is pressed
+
+
+def test_the_speed_correction_removes_a_steady_heave_rate_error_from_the_closing_speed():
+    """After the commit, a steady ``e_2 = -0.04`` m/s (the vehicle sinking toward the pad faster
+    than the reference): the correction's rate goes to ``+0.04`` as the discrete first-order lag
+    ``1 - (1 - k_v dt)^n`` (closed form; the clip at ``accel_m_s2`` not reached), so the reference
+    plus the error, ``H_dot + e_2 + delta_dot``, returns to ``H_dot``; the reference carries the
+    correction with exact derivatives, and a restart clears it."""
+    from companion.control.touchdown import TouchdownProcedure
+
+    kv, dt, e2 = 5.0, 0.02, -0.04
+    proc = TouchdownProcedure(_params(speed_gain_1_s=kv, press_after_s=100.0, press_margin_m=0.0), 1)
+    desc = _Descent()
+    proc.commit_rel[0] = 1.0
+    d_prev = None
+    for n in range(1, 101):
+        t_rel = 1.0 + n * dt
+        proc.step(0.0, dt, np.array([True]), np.array([t_rel]), desc, np.array([0.0]), np.array([e2]), None)
+        assert proc.delta[0, 1] == pytest.approx(-e2 * (1.0 - (1.0 - kv * dt) ** n), rel=1e-9)
+        if d_prev is not None:  # delta advanced with its own rate and acceleration
+            assert proc.delta[0, 0] - d_prev[0] == pytest.approx(d_prev[1] * dt + 0.5 * proc.delta[0, 2] * dt * dt)
+        d_prev = proc.delta[0].copy()
+    assert proc.delta[0, 1] == pytest.approx(0.04, abs=1e-5)
+    z = np.zeros(1)
+    base = proc.reference(np.array([3.5]), np.array([True]), z, z, z, desc)
+    proc2 = TouchdownProcedure(_params(press_after_s=100.0, press_margin_m=0.0), 1)
+    proc2.commit_rel[0] = 1.0
+    plain = proc2.reference(np.array([3.5]), np.array([True]), z, z, z, desc)
+    for j in range(3):
+        assert float(base[j][0]) == pytest.approx(float(plain[j][0]) + proc.delta[0, j])
+    one = proc.reference_one(3.5, 0.0, 0.0, 0.0, desc)
+    assert list(one) == [float(v[0]) for v in base]
+    proc.restart(0)
+    assert not proc.delta.any()
+    # the vehicle held above its reference (e_2 > 0, the pad unseen): the correction at most doubles the sink
+    proc.commit_rel[0] = 1.0
+    for n in range(1, 200):
+        proc.step(0.0, dt, np.array([True]), np.array([1.0 + n * dt]), desc, np.array([0.3]), np.array([0.2]), None)
+        assert proc.delta[0, 1] >= -VS - 1e-12
+    assert proc.delta[0, 1] == pytest.approx(-VS)
