@@ -33,7 +33,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # --import-mode=importlib: the helpers beside us
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "integration"))
 from companion_fakes import FakeWorld, WorldConfig, paper_gains, run_lockstep  # noqa: E402
+from procs import udp_drops  # noqa: E402
 from test_shutdown import QUICK, short_profile, start_companion, stop  # noqa: E402
 from udp_peer import FLOOD_SCRIPT, ScriptedAutopilot, bad_frames, free_udp_port  # noqa: E402
 
@@ -359,17 +361,6 @@ FLOOD_COUNT = int(FLOOD_RATE * FLOOD_S)
 """The flood: 40000 datagrams at up to 10 kHz (4 s on an idle machine; later, not fewer, on a busy one)."""
 
 
-def _udp_drops(port: int) -> int:
-    """Datagrams the kernel dropped at the socket bound to ``127.0.0.1:port`` because its receive
-    buffer was full (the ``drops`` column of Linux's /proc/net/udp; 0 where there is none)."""
-    try:
-        rows = Path("/proc/net/udp").read_text().splitlines()[1:]
-    except OSError:
-        return 0
-    want = f"0100007F:{port:04X}"
-    return sum(int(r.split()[-1]) for r in rows if r.split()[1] == want)
-
-
 @pytest.mark.slow
 def test_flood_of_bad_input_keeps_the_tick_rate_and_is_reported(tmp_path):
     port = free_udp_port()
@@ -388,7 +379,7 @@ def test_flood_of_bad_input_keeps_the_tick_rate_and_is_reported(tmp_path):
             out, _ = flood.communicate(timeout=90)  # generous: the flooder's own guard is 60 s
             t1 = time.monotonic()
             time.sleep(1.5)  # a health report after the flood
-            drops = _udp_drops(port)  # the companion's socket, still open
+            drops = udp_drops(port)  # the companion's socket, still open
             proc.send_signal(signal.SIGTERM)
             code = proc.wait(timeout=60)  # generous: a guard against a hang
         finally:

@@ -55,6 +55,18 @@ def free_udp_port() -> int:
         return int(s.getsockname()[1])
 
 
+def udp_drops(port: int) -> int:
+    """Datagrams the kernel dropped at the socket bound to ``127.0.0.1:port`` because its receive
+    buffer was full (the ``drops`` column of Linux's /proc/net/udp; 0 where there is none): a
+    flood test counts what reached the socket, not what its flooder sent."""
+    try:
+        rows = Path("/proc/net/udp").read_text().splitlines()[1:]
+    except OSError:
+        return 0
+    want = f"0100007F:{port:04X}"
+    return sum(int(r.split()[-1]) for r in rows if r.split()[1] == want)
+
+
 def kill(proc: subprocess.Popen | None) -> None:
     if proc is None or proc.poll() is not None:
         return

@@ -38,6 +38,9 @@ from sitl_bridge.server import MAX_DATAGRAM_BYTES, ServerConfig, SitlServer
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # --import-mode=importlib
 from server_fakes import VEH, LoopLink, PointMassPlant, frame, make_server  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "integration"))
+from procs import udp_drops  # noqa: E402
+
 M = mavlink2
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -361,17 +364,6 @@ FLOODER = textwrap.dedent("""
 """)
 
 
-def _udp_drops(port: int) -> int:
-    """Datagrams the kernel dropped at the socket bound to ``127.0.0.1:port`` because its receive
-    buffer was full (the ``drops`` column of Linux's /proc/net/udp; 0 where there is none)."""
-    try:
-        rows = Path("/proc/net/udp").read_text().splitlines()[1:]
-    except OSError:
-        return 0
-    want = f"0100007F:{port:04X}"
-    return sum(int(r.split()[-1]) for r in rows if r.split()[1] == want)
-
-
 class StampLink(UdpLink):
     """Notes the wall time at which each ATTITUDE / LOCAL_POSITION_NED leaves."""
 
@@ -412,7 +404,7 @@ def test_flood_of_10000_datagrams_per_second_keeps_the_telemetry_rate():
     finally:
         srv.request_stop()
         th.join(10)
-        drops = _udp_drops(port)  # before the socket closes
+        drops = udp_drops(port)  # before the socket closes
         srv.close()
     assert proc.returncode == 0, proc.stderr
     assert not th.is_alive() and not errors, errors
