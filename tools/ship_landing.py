@@ -389,6 +389,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         raise KeyboardInterrupt
 
     old = signal.signal(signal.SIGTERM, _term)
+    # Ctrl-C stops both processes whatever this process inherited: a non-interactive shell starts
+    # a background job with SIGINT ignored, and Python then leaves it ignored (a suite run in the
+    # background sent its SIGINT to a ship-landing that flew on); a parent may also have blocked it.
+    old_int = signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
     try:
         return run(args)
     except ShipLandingUsageError as exc:
@@ -399,6 +404,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     finally:
         signal.signal(signal.SIGTERM, old)
+        signal.signal(signal.SIGINT, old_int)
 
 
 if __name__ == "__main__":  # pragma: no cover
