@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import logging
 import math
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -113,14 +112,15 @@ class ReceiveMixin:
         Returns the events in arrival order; of several LOCAL_POSITION_NED in one drain only the
         last becomes a ``position`` event (the others are stale: counted as ``ticks_skipped``).
         """
-        deadline = None if budget_s is None else time.monotonic() + float(budget_s)
+        clock = self.clock  # the budget on the link's clock (transport.drain)
+        deadline = None if budget_s is None else clock() + float(budget_s)
         transports = self.transports
         if len(transports) == 1:
-            msgs = transports[0].drain(deadline)
+            msgs = transports[0].drain(deadline, clock)
         else:
             msgs = []
             for t in transports:
-                msgs.extend(t.drain(deadline))
+                msgs.extend(t.drain(deadline, clock))
         now = self.clock()
         if not msgs:
             return []

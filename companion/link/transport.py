@@ -236,12 +236,14 @@ class Transport:
                 pass
         return True
 
-    def drain(self, deadline_s: float | None = None) -> list[Any]:
+    def drain(self, deadline_s: float | None = None, clock: Callable[[], float] = time.monotonic) -> list[Any]:
         """The messages available now, BAD_DATA dropped and counted by reason.
 
-        Reads at most ``max_drain`` frames, and stops at ``deadline_s`` (``time.monotonic``) if
-        given: the budget that keeps a flood from stalling the control loop (what is left stays
-        in the socket for the next call; counted as ``budget_exhausted``).
+        Reads at most ``max_drain`` frames, and stops at ``deadline_s`` on ``clock`` (the link's
+        clock: ``time.monotonic``, or a simulated one, so that a test's wall-clock history decides
+        where a drain stops, not the machine's load) if given: the budget that keeps a flood from
+        stalling the control loop (what is left stays in the socket for the next call; counted as
+        ``budget_exhausted``).
         """
         out: list[Any] = []
         sock = self._udp_socket()
@@ -250,14 +252,14 @@ class Transport:
         self._fast_ids_now = FAST_IDS if self.fast_decode is None or self.fast_decode() else frozenset()
         stream = self.framer is not None
         if sock is not None and not stream and self._skip_now is not None:
-            return self._drain_udp(sock, deadline_s)
+            return self._drain_udp(sock, deadline_s, clock)
         pending: list[Any] = []
         n = 0
         nbytes = 0
         while True:
             # between datagrams (or a stream's reads) only: what one brought is parsed together
             if not pending and (n >= self.max_drain or nbytes >= RX_BUDGET_BYTES
-                                or (deadline_s is not None and n and time.monotonic() >= deadline_s)):
+                                or (deadline_s is not None and n and clock() >= deadline_s)):
                 self.counters["budget_exhausted"] += 1
                 break
             try:
@@ -312,7 +314,8 @@ class Transport:
             out.append(msg)
         return out
 
-    def _drain_udp(self, sock: socket.socket, deadline_s: float | None) -> list[Any]:
+    def _drain_udp(self, sock: socket.socket, deadline_s: float | None,
+                   clock: Callable[[], float] = time.monotonic) -> list[Any]:
         """:meth:`drain` of a UDP connection on the fast path (signing off): the same reads,
         budget, counts and log as the general loop, with the checks the fast path's messages
         cannot fail (:class:`SkippedFrame`, :class:`FastMessage`: CRC-checked, never BAD_DATA nor
@@ -329,7 +332,7 @@ class Transport:
         mav, skip, fast_ids = conn.mav, self._skip_now, self._fast_ids_now
         n = 0
         while True:
-            if n >= max_drain or (deadline_s is not None and n and time.monotonic() >= deadline_s):
+            if n >= max_drain or (deadline_s is not None and n and clock() >= deadline_s):
                 counters["budget_exhausted"] += 1
                 break
             try:
