@@ -67,6 +67,25 @@ def udp_drops(port: int) -> int:
     return sum(int(r.split()[-1]) for r in rows if r.split()[1] == want)
 
 
+def wait_udp_bound(port: int, timeout_s: float = 120.0) -> bool:
+    """Wait until a socket is bound to ``127.0.0.1:port`` (Linux's /proc/net/udp), at most
+    ``timeout_s``: a listener started just before its sender (its start under load took longer
+    than the sender's first datagrams, which the kernel then dropped). True once bound."""
+    import time
+
+    want = f"0100007F:{port:04X}"
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        try:
+            rows = Path("/proc/net/udp").read_text().splitlines()[1:]
+        except OSError:
+            return False
+        if any(r.split()[1] == want for r in rows):
+            return True
+        time.sleep(0.05)
+    return False
+
+
 def kill(proc: subprocess.Popen | None) -> None:
     if proc is None or proc.poll() is not None:
         return

@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # --import-mode=importlib: helpers beside us
-from procs import free_udp_port, kill, short_profile  # noqa: E402
+from procs import free_udp_port, kill, short_profile, wait_udp_bound  # noqa: E402
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
@@ -39,6 +39,9 @@ def _landing_with_gcs(tmp_path: Path, persona: str) -> tuple[dict, dict, subproc
     try:
         station = subprocess.Popen([sys.executable, str(STATION), str(port), str(gcs_out), "500"],
                                    stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        # the station listening before the landing starts (under load its start outlasted the
+        # companion's first STATUSTEXT, which was then lost)
+        assert wait_udp_bound(port), "the ground station did not bind its port within 120 s"
         r = subprocess.run([sys.executable, "-m", "tools.ship_landing", "--autopilot-type", persona,
                             "--seed", "7", "--gcs-url", f"udpout:127.0.0.1:{port}",
                             "--out", str(tmp_path / "run"), "--no-plots", "--timeout", "300",
