@@ -11,6 +11,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from companion.errors import ConfigError
 from tools.campaign.results import write_outputs, write_summary_json
@@ -28,6 +29,17 @@ SHIP_REPORT_COLUMNS = ("persona", "ship", "ship_speed_kn", "wave_heading", "land
                        "lateral_error_p99_max_m", "deck_roll_at_touchdown_max_deg", "deck_pitch_at_touchdown_max_deg",
                        "touchdowns_over_deck_limits", "wave_offs_deck_limits", "wave_offs_ellipsoid", "wave_offs_no_contact")
 """With a ship underway: the columns of the table per ship cell over the sea states (``ship_summary.csv``)."""
+
+
+def _float_lists(spec: Any, a: argparse.Namespace) -> str | None:
+    """The options that are comma lists of numbers, onto ``spec``; the first bad one's message."""
+    for attr, option, value, what in (("hover_thrust_errors", "--hover-thrust-error", a.hover_thrust_error, "fractions"),
+                                      ("ship_speeds_kn", "--ship-speeds-kn", a.ship_speeds_kn, "speeds in kn")):
+        try:
+            setattr(spec, attr, [float(x) for x in _csv_list(value)])
+        except ValueError:
+            return f"{option} {value!r}: expected comma-separated {what}"
+    return None
 
 
 def _csv_list(text: str) -> list[str]:
@@ -96,21 +108,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                         controllers=_csv_list(a.controllers), gain_files=_csv_list(a.gains), batch=a.batch,
                         horizon_s=a.horizon, full_horizon=a.full_horizon, deck=a.deck, wind_kt=a.wind_kt,
                         estimator_error=a.estimator_error, integral=_csv_list(a.integral), profile=a.profile)
-    try:
-        spec.hover_thrust_errors = [float(x) for x in _csv_list(a.hover_thrust_error)]
-    except ValueError:
-        print(f"{PROG}: error: --hover-thrust-error {a.hover_thrust_error!r}: expected comma-separated fractions",
-              file=sys.stderr)
+    errors = _float_lists(spec, a)
+    if errors:
+        print(f"{PROG}: error: {errors}", file=sys.stderr)
         return 2
     spec.ships = _csv_list(a.ships)
     spec.wave_headings = _csv_list(a.wave_headings)
     spec.ship_course_deg, spec.ship_turn_rate_deg_s = a.ship_course_deg, a.ship_turn_rate_deg_s
-    try:
-        spec.ship_speeds_kn = [float(x) for x in _csv_list(a.ship_speeds_kn)]
-    except ValueError:
-        print(f"{PROG}: error: --ship-speeds-kn {a.ship_speeds_kn!r}: expected comma-separated speeds in kn",
-              file=sys.stderr)
-        return 2
     try:
         tasks = spec.tasks()
     except (ConfigError, OSError, ValueError) as exc:
