@@ -197,7 +197,13 @@ def test_endpoint_on_a_serial_link_answers_and_counts_garbage():
         far = open_serial(cable.paths[1], 921600)
         try:
             srv.open()
-            os.write(far, b"\x00\x11 boot loader noise \x22" + _frames(2)[1])
+            noise = b"\x00\x11 boot loader noise \x22" + _frames(2)[1]
+            os.write(far, noise)
+            # the cable's thread moves the bytes at the baud rate: the server's 300 iterations
+            # (no wait in them) start once the noise is at its end, however loaded the machine
+            end = time.monotonic() + 30
+            while sum(cable.bytes_moved) < len(noise) and time.monotonic() < end:
+                time.sleep(0.01)
             srv.run(max_iterations=300)
             assert srv.counters.get("rx_bad_prefix") >= 1
             end = time.monotonic() + 5
