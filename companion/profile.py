@@ -159,6 +159,7 @@ class LandingProfile:
     approach_bearing_deg: float = param("deg", default=0.0, ge=-90.0, le=90.0, doc="the approach point's direction seen from the pad, from dead astern (0), positive to starboard (90: the starboard beam)")
     approach_speed_m_s: float = param("m/s", default=0.0, ge=0.0, doc="mean speed of each approach leg relative to the deck (0: lateral_transfer_speed_m_s)")
     approach_hold_s: float = param("s", default=3.0, ge=0.0, doc="station-keeping at the approach point (longer if the heading needs longer to turn to the ship's at align_heading_rate_deg_s)")
+    touchdown_height_bias_m: float = param("m", default=0.0, ge=0.0, doc="contact zone widened by the autopilot's vertical position error, which the deck's data cannot remove (PX4: ~0.2 m); 0: the paper's zone")
 
     def validate(self) -> str | None:
         if self.final_height_m >= self.hover_height_m:

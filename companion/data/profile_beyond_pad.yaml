@@ -64,6 +64,7 @@ touchdown_height_m: 0.25        # contact zone: landing gear 0.15 m (0.20 m at t
 touchdown_force_m_s2: 2.5       # contact: the pad pushes with > 0.25 g (hover-thrust error and ground effect stay below)
 touchdown_confirm_s: 0.1
 touchdown_filter_s: 0.1         # low-pass of the contact observer and of the height above the pad (deck noise sigma 0.047 m)
+touchdown_height_bias_m: 0.4    # beyond: the contact zone 0.4 m wider for the autopilot's own height error (PX4 ~0.2 m; resting reported up to 0.46 m high, docs/control.md section 10)
 final_sink_height_m: 0.28       # beyond: the hold 3 cm higher than the paper's 0.25 (a sea-state-6 deck rising into the stop touched before the commit: docs/control.md section 10)
 final_sink_rate_m_s: 0.15
 final_sink_accel_m_s2: 0.5

@@ -57,6 +57,7 @@ touchdown_height_m: 0.25        # contact zone: landing gear 0.15 m (0.20 m at t
 touchdown_force_m_s2: 2.5       # contact: the pad pushes with > 0.25 g (hover-thrust error and ground effect stay below)
 touchdown_confirm_s: 0.1
 touchdown_filter_s: 0.1         # low-pass of the contact observer and of the height above the pad (deck noise sigma 0.047 m)
+touchdown_height_bias_m: 0.0    # the paper's contact zone (beyond: 0.4 for the autopilot's own height error)
 final_sink_height_m: 0.25       # below pad + 0.25 m eq. 33 (0.07 m/s there, stopping at Hf) gives way to a steady sink
 final_sink_rate_m_s: 0.15
 final_sink_accel_m_s2: 0.5

@@ -12,6 +12,7 @@ equals the array code. The procedure reads ``i`` from the law it was last entere
 
 from __future__ import annotations
 
+import dataclasses
 import types
 
 import numpy as np
@@ -125,3 +126,28 @@ def test_enter_hands_the_detector_the_controllers_integral():
     p.set_phase(0, Phase.DESCEND)
     _hover(p, thrust)
     assert abs(float(p._push_f[0])) < 1e-9
+
+
+def _rest(proc: LandingProcedure, reported_height_m: float, push_m_s2: float, ticks: int = 50) -> None:
+    """The vehicle held still (vz 0) at ``reported_height_m`` above the pad in its own estimate, the
+    command ``push_m_s2`` short of hover: the pad (or nothing, push 0) makes up the difference."""
+    thrust = VEH.mass_kg * (GRAVITY_M_S2 - push_m_s2)
+    for k in range(ticks):
+        proc.accumulate(k * DT, DT, _meas(reported_height_m, 0.0), _cmd(thrust), np.array([True]))
+
+
+@pytest.mark.parametrize("single", [True, False])
+def test_the_height_bias_allowance_finds_a_vehicle_resting_on_the_pad_reported_high(single):
+    """PX4's estimate reports a vehicle resting on the pad up to ~0.45 m above its contact height
+    (docs/control.md section 10): the paper's 0.25 m zone never sees it, the 0.4 m allowance does; the
+    push condition still keeps a hovering vehicle (no push) at that height out, and the zone ends at
+    0.25 + 0.4 m."""
+    wide = dataclasses.replace(PROF, touchdown_height_bias_m=0.4)
+    cases = [(PROF, 0.5, 3.0, False), (wide, 0.5, 3.0, True), (wide, 0.5, 0.0, False), (wide, 0.7, 3.0, False),
+             (wide, 0.62, 3.0, True)]
+    for prof, h, push, expect in cases:
+        proc = LandingProcedure(prof, VEH, 1, Phase.DESCEND)
+        proc.single_path = single
+        _rest(proc, h, push)
+        assert float(proc._push_f[0]) == pytest.approx(push, abs=1e-9)
+        assert (float(proc.contact_s[0]) >= prof.touchdown_confirm_s) is expect, (prof.touchdown_height_bias_m, h, push)

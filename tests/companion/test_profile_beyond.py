@@ -8,7 +8,8 @@ import yaml
 from companion.profile import BEYOND_PROFILE_PATH, PAPER_PROFILE_PATH, load_profile
 
 SWITCHED = {"relative_estimator": True, "touchdown_rule": "predicted",
-            "final_sink_height_m": 0.28}  # the predicted rule's hold 3 cm higher (docs/control.md section 10)
+            "final_sink_height_m": 0.28,  # the predicted rule's hold 3 cm higher (docs/control.md section 10)
+            "touchdown_height_bias_m": 0.4}  # the contact zone widened for the estimate's height error (section 10)
 
 
 def test_beyond_profile_is_the_paper_profile_with_the_switches_on():
