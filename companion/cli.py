@@ -80,6 +80,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--time-source", choices=("wall", "telemetry"), default="wall",
                    help="clock of the set-up and engage decisions: wall (a real autopilot) or telemetry "
                         "(a lockstep simulator: every decision at a frame, so a seeded run repeats exactly) [wall]")
+    p.add_argument("--no-rx-nap", action="store_true",
+                   help="wake for every datagram: no nap after a tick on a frame that came at a real-time pace "
+                        "(by default the loop sleeps until shortly before the next frame and reads what came "
+                        "meanwhile at once: companion/daemon_nap.py; never with --time-source telemetry)")
     p.add_argument("--check", action="store_true",
                    help="pre-flight check, short of arming (companion.check, docs/safety.md): link, identity, rates, "
                         "parameters (read only), hover thrust and the gain file's fit, the deck's rate and noise, "
@@ -222,7 +226,7 @@ def main(argv: list[str] | None = None) -> int:
         return run_service(args, loaded)
 
     from companion.daemon import Daemon, DaemonConfig, ExitCode
-    from companion.link_open import open_link
+    from companion.link_open import attach_profile_hooks, open_link
     from companion.logs import RunLogs
 
     log_dir: Path | None = None
@@ -258,17 +262,12 @@ def main(argv: list[str] | None = None) -> int:
                 "deck_source": profile.deck_source}
     daemon = Daemon(DaemonConfig(profile, loaded["vehicle"], loaded["gains"], link_timeout_s=args.link_timeout,
                                  forced_kind=loaded["kind"], controller=args.controller, identity=identity,
-                                 time_source=args.time_source),
+                                 time_source=args.time_source, rx_nap=not args.no_rx_nap),
                     link, logs)
-    if profile.home_on_pad_period_s > 0.0:  # the autopilot's Return goes to the ship (docs/safety.md)
-        from companion.tasks.home import HomeOnPad
-
-        link.service_hooks.append(HomeOnPad(link, profile.home_on_pad_period_s, lambda: daemon.phase.commanding))
-    if profile.quiet_unused_streams:  # the autopilot's streams the companion does not read, off (daemon_streams)
-        from companion.daemon_streams import QuietStreams
-
-        quiet = QuietStreams(link, lambda: daemon.setup_done and daemon.ticks >= 2, args.time_source == "telemetry")
-        link.service_hooks.append(quiet)
+    # the profile's link options (home on the pad, quiet_unused_streams): companion.link_open
+    attach_profile_hooks(link, profile, commanding=lambda: daemon.phase.commanding,
+                         setup_ready=lambda: daemon.setup_done and daemon.ticks >= 2,
+                         at_frames=args.time_source == "telemetry")
     pad_rx = None
     if args.pad_sensor is not None:  # the pad camera's LANDING_TARGET, fused by the estimator (companion/pad_sensor.py)
         from companion.pad_sensor import attach_pad_sensor

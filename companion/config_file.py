@@ -50,6 +50,7 @@ class CompanionFile:
     link_timeout_s: float = param("s", default=10.0, gt=0.0)
     max_time_s: float = param("s", default=0.0, ge=0.0, doc="0: no limit")
     time_source: str = param("-", default="wall", choices=("wall", "telemetry"))
+    no_rx_nap: bool = param("-", default=False, doc="wake for every datagram (companion/daemon_nap.py)")
     verbose: int = param("-", default=0, ge=0, le=2)
     log_keep_sorties: int = param("-", default=100, ge=1, le=100000)
     log_max_total_mb: float = param("MB", default=4000.0, gt=0.0)

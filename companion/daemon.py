@@ -8,7 +8,8 @@ send it publishes NAMED_VALUE_FLOAT ``ell_V``, ``ell_e1``, ``ell_e2`` (every
 :data:`~companion.daemon_config.ELL_DECIMATION`-th tick), updates the timers, evaluates the state
 machine (:func:`companion.statemachine.transition`) and writes a row of ``ticks.csv``
 (:mod:`companion.daemon_record`).
-Between ticks the loop waits on the sockets (select, at most 50 ms), services the link and steps
+Between ticks the loop waits on the sockets (select, at most 50 ms; after a tick on a frame that
+came at a real-time pace a nap first, :mod:`companion.daemon_nap`), services the link and steps
 the current task (:mod:`companion.tasks`: setup, engage, disarm), a generator that yields to the
 loop, so nothing blocks the ticks; every wait has a deadline. A bad packet is rejected and counted
 by :mod:`companion.link`; an exception inside a tick is logged and counted and the last setpoint
@@ -46,11 +47,13 @@ from companion.daemon_config import (
     thrust_mapping,
 )
 from companion.daemon_inputs import PhaseTimes, deck_ok, raw_measurement, state_machine_inputs
+from companion.daemon_nap import RxNap
 from companion.daemon_record import (
     HealthReport,
     record_identity,
     record_outcome,
     record_tick,
+    send_ellipsoid,
     touchdown_record,
 )
 from companion.link import (
@@ -95,6 +98,7 @@ class Daemon:
         self._stop_requested = False
         self._last_eval_wall = -math.inf
         self._frame_driven = config.time_source == "telemetry"
+        self._nap = RxNap(config.rx_nap and not self._frame_driven, link.clock)  # never frame-driven
         self._first_hb_tel: float | None = None
         self.phase_times = PhaseTimes()
         self._start_wall: float | None = None
@@ -213,7 +217,7 @@ class Daemon:
 
     def step(self, wait_s: float = 0.05) -> None:
         """One loop iteration: wait for input (bounded), read it (``rx_budget_ms``), handle it, service, report."""
-        self.link.wait_readable(wait_s)
+        self._nap.wait(self.link, wait_s)  # select, or after a real-time frame's tick a nap (daemon_nap)
         ticked = False
         for ev in self.link.poll(self.profile.rx_budget_ms * 1e-3):
             if ev.kind == "position":
@@ -224,6 +228,7 @@ class Daemon:
                 ticked = True
             elif ev.kind == "heartbeat":
                 self._on_first_heartbeat()
+        self._nap.after_poll(self.link.position.rx_wall_s if ticked and self.link.position is not None else None)
         now = self.clock()
         self.link.service(now)
         if not self._frame_driven or self._world_held:
@@ -350,7 +355,7 @@ class Daemon:
         latency_us = (self.clock() - pos.rx_wall_s) * 1e6 if sent else math.nan
         # after the setpoint is out: what only feeds the state machine and the next ticks
         if sent and cmd is not None and self.ticks % ELL_DECIMATION == 0:
-            self._send_ellipsoid(pos, cmd)
+            send_ellipsoid(self.link, pos, cmd)
         self.proc.update_invalid(np.array([valid]), dt)
         self._update_deck_mean(t)  # it only feeds the frozen-deck references
         if cmd is not None and meas is not None:  # the law ran on a measurement
@@ -379,14 +384,6 @@ class Daemon:
         if self.phase is Phase.STREAM and self.stream_t0 is None:
             self.stream_t0 = pos.time_s
         return True
-
-    def _send_ellipsoid(self, pos: PositionSample, cmd: Command) -> None:
-        """NAMED_VALUE_FLOAT ``ell_V``, ``ell_e1``, ``ell_e2`` (every :data:`ELL_DECIMATION`-th
-        tick: a ground station's plot, not three more packs and sends on every tick)."""
-        tb = pos.time_boot_ms
-        self.link.send_named_value_float(tb, "ell_V", float(cmd.v_noise))
-        self.link.send_named_value_float(tb, "ell_e1", float(cmd.e1_m))
-        self.link.send_named_value_float(tb, "ell_e2", float(cmd.e2_m_s))
 
     def _accumulate(self, t: float, dt: float, pos: PositionSample, meas: Measurement, cmd: Command,
                     live: np.ndarray) -> None:
@@ -489,6 +486,8 @@ class Daemon:
             log.exception("during shutdown")
         if self.exit_code is None:
             self.exit_code = outcome_of(self.phase, self.transitions)
+        if self.logs is not None:
+            self.logs.record_run(rx_nap=self._nap.counts())  # companion.daemon_nap
         record_outcome(self)
         if self.logs is not None:
             self.logs.close()

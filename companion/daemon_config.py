@@ -61,6 +61,11 @@ class DaemonConfig:
     run on the telemetry clock, so a seeded landing is the same however the CPUs are loaded
     (the wall clock stays a guard: :data:`WALL_GUARD_FACTOR`, and the link-loss rules)."""
 
+    rx_nap: bool = True
+    """After a tick on a frame that came at a real-time pace, sleep until shortly before the next
+    one instead of waking for every other datagram (:mod:`companion.daemon_nap`; never when
+    frame-driven); ``companion --no-rx-nap``: wait on ``select`` only."""
+
     def __post_init__(self) -> None:
         if self.time_source not in TIME_SOURCES:
             raise ValueError(f"time_source {self.time_source!r}: expected one of {', '.join(TIME_SOURCES)}")

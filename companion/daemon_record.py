@@ -175,6 +175,16 @@ def tick_row(link: CompanionLink, t: float, pos: PositionSample, cmd: Command | 
     return row
 
 
+def send_ellipsoid(link: CompanionLink, pos: PositionSample, cmd: Command) -> None:
+    """NAMED_VALUE_FLOAT ``ell_V``, ``ell_e1``, ``ell_e2`` (the daemon sends them every
+    ``ELL_DECIMATION``-th tick, after the setpoint: a ground station's plot, not three more packs
+    and sends on every tick)."""
+    tb = pos.time_boot_ms
+    link.send_named_value_float(tb, "ell_V", float(cmd.v_noise))
+    link.send_named_value_float(tb, "ell_e1", float(cmd.e1_m))
+    link.send_named_value_float(tb, "ell_e2", float(cmd.e2_m_s))
+
+
 def touchdown_record(t: float, pos: PositionSample, deck: DeckSample | None, cmd: Command, live: bool,
                      gear_height_m: float) -> dict[str, float] | None:
     """The touchdown for ``run.json`` when the feet (``gear_height_m``) are at the live deck."""

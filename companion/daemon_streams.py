@@ -10,7 +10,9 @@ and 250 wake-ups a second, about a quarter of the process's CPU
 (``tools/bench_companion.py`` prints the landing with and without this option).
 
 With the profile's ``quiet_unused_streams: true``, :class:`QuietStreams` asks the autopilot
-once, after the set-up and the first setpoint, to stop those streams on this link: MAV_CMD_SET_MESSAGE_INTERVAL with interval -1 for
+once, after the set-up (the one-shot daemon: and the first setpoint; the service: its set-up
+on connecting), to stop those streams on this link (wired for both by
+:func:`companion.link_open.attach_profile_hooks`): MAV_CMD_SET_MESSAGE_INTERVAL with interval -1 for
 each id of :data:`UNUSED_STREAM_IDS` (the interval is the link's own, not saved:
 ../shared/docs/flight-stacks.md). A refusal (a stream the autopilot does not send) is logged by
 the transaction and changes nothing else. Off by default (the paper's case): the streams may be wanted downstream, e.g. by a ground

@@ -3,12 +3,14 @@ daemon (:mod:`companion.cli`) and the service (:mod:`companion.service_cli`).
 
 :func:`open_link` connects the autopilot's link and the optional ship link, binds each
 ``udpout:`` socket's local end (:func:`bind_outbound`), switches signing on, and builds the
-:class:`companion.link.CompanionLink` with the profile's link settings."""
+:class:`companion.link.CompanionLink` with the profile's link settings; :func:`attach_profile_hooks`
+adds the profile's link options (home on the pad, ``quiet_unused_streams``) to either."""
 from __future__ import annotations
 
 import argparse
 import logging
 import socket
+from collections.abc import Callable
 from typing import Any
 
 log = logging.getLogger(__name__)
@@ -86,4 +88,24 @@ def open_link(args: argparse.Namespace, loaded: dict[str, Any], tlog: Any = None
         odometry_accel_filter_s=profile.odometry_accel_filter_s))
 
 
-__all__ = ["bind_outbound", "open_link"]
+def attach_profile_hooks(link: Any, profile: Any, *, commanding: Callable[[], bool], setup_ready: Callable[[], bool],
+                         at_frames: bool) -> list[Any]:
+    """The profile's link options, for the one-shot daemon and the service alike: the home on the
+    pad (``home_on_pad_period_s``, :mod:`companion.tasks.home`; ``commanding``: the vehicle is the
+    companion's) and the streams the companion does not read turned off (``quiet_unused_streams``,
+    :mod:`companion.daemon_streams`; asked once ``setup_ready()``, at a frame if ``at_frames``).
+    Returns the hooks appended to ``link.service_hooks``."""
+    hooks: list[Any] = []
+    if profile.home_on_pad_period_s > 0.0:  # the autopilot's Return goes to the ship (docs/safety.md)
+        from companion.tasks.home import HomeOnPad
+
+        hooks.append(HomeOnPad(link, profile.home_on_pad_period_s, commanding))
+    if profile.quiet_unused_streams:  # the autopilot's streams the companion does not read, off
+        from companion.daemon_streams import QuietStreams
+
+        hooks.append(QuietStreams(link, setup_ready, at_frames))
+    link.service_hooks.extend(hooks)
+    return hooks
+
+
+__all__ = ["attach_profile_hooks", "bind_outbound", "open_link"]

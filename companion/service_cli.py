@@ -57,7 +57,7 @@ def run_service(args: argparse.Namespace, loaded: dict[str, Any]) -> int:
     :class:`companion.service.LandingService` until stopped."""
     from companion.daemon import DaemonConfig, ExitCode
     from companion.errors import LinkError
-    from companion.link_open import open_link
+    from companion.link_open import attach_profile_hooks, open_link
     from companion.logs import SortieLogs
     from companion.service import LandingService, ServiceConfig
 
@@ -90,18 +90,19 @@ def run_service(args: argparse.Namespace, loaded: dict[str, Any]) -> int:
                 "mode": "service", "deck_source": profile.deck_source}
     cfg = DaemonConfig(profile, loaded["vehicle"], loaded["gains"], link_timeout_s=args.link_timeout,
                        forced_kind=loaded["kind"], controller=args.controller, identity=identity,
-                       time_source=args.time_source)
+                       time_source=args.time_source, rx_nap=not args.no_rx_nap)
     service = LandingService(cfg, link, logs, ServiceConfig(ready_period_s=float(args.ready_period),
                                                            max_sorties=int(args.max_sorties),
                                                            check=not args.no_service_check,
                                                            key_path=args.signing_key))
 
-    if profile.home_on_pad_period_s > 0.0:  # the autopilot's Return goes to the ship (docs/safety.md)
-        from companion.tasks.home import HomeOnPad
-
-        link.service_hooks.append(HomeOnPad(
-            link, profile.home_on_pad_period_s,
-            lambda: service.sortie is not None and service.state == "landing" and service.sortie.phase.commanding))
+    # the profile's link options as for a one-shot landing (companion.link_open): the home on the
+    # pad while a sortie commands; the unused streams off once the service's set-up is done (asked
+    # at a loop iteration: while it waits, the service answers no frame)
+    attach_profile_hooks(
+        link, profile,
+        commanding=lambda: service.sortie is not None and service.state == "landing" and service.sortie.phase.commanding,
+        setup_ready=lambda: service.prep.setup_done, at_frames=False)
 
     def on_signal(signum: int, _frame: Any) -> None:
         service.request_stop(f"signal {signal.Signals(signum).name}")

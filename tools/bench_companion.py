@@ -9,8 +9,10 @@ latency on UDP loopback against the real ``companion`` process.
 Targets (issue 6): control computation median < 100 us per tick; latency p99 < 1 ms.
 Targets (issue 15, as ratios to a reference measured in the same run, so that a loaded machine
 moves both): latency p99 <= 3x and median <= 2x a bare pymavlink echo; the companion process
-in a real-time landing <= 5 % of one core (measured with the paper's profile and with
-``quiet_unused_streams: true``, :mod:`companion.daemon_streams`, alternated).
+in a real-time landing <= 5 % of one core, with the defaults (measured alternated with
+``--no-rx-nap``, the wake-up per datagram of before :mod:`companion.daemon_nap`, and with
+``quiet_unused_streams: true``, :mod:`companion.daemon_streams`; wake-ups a second from the
+process's context switches). Latency: the companion with its defaults and with ``--no-rx-nap``.
 
 1. **Control**: :meth:`companion.control.law.LandingController.update` with batch shape ``()``
    (the daemon's), on varied inputs; also a batch of 500 (the campaign's) per call.
@@ -189,6 +191,19 @@ def _proc_cpu_s(pid: int) -> float:
         return math.nan
 
 
+def _proc_wakes(pid: int) -> float:
+    """Context switches of a process so far (Linux ``/proc/<pid>/status``, voluntary and not; all
+    its threads' main one): each wait that blocks and wakes again is one, NaN elsewhere."""
+    try:
+        n = 0
+        for line in open(f"/proc/{pid}/status"):
+            if line.startswith(("voluntary_ctxt_switches:", "nonvoluntary_ctxt_switches:")):
+                n += int(line.split()[1])
+        return float(n)
+    except (OSError, ValueError):
+        return math.nan
+
+
 def _proc_rss_mb(pid: int) -> float:
     try:
         for line in open(f"/proc/{pid}/status"):
@@ -209,7 +224,8 @@ def _stop(proc: subprocess.Popen) -> None:
 
 
 def bench_latency(seconds: float, rate_hz: float, target: str = "companion") -> dict[str, float]:
-    """Loopback latency (and the target's CPU) against ``companion`` or the bare ``echo``."""
+    """Loopback latency (and the target's CPU) against ``companion``, ``companion-no-nap`` (its
+    ``--no-rx-nap``) or the bare ``echo``."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
@@ -219,7 +235,7 @@ def bench_latency(seconds: float, rate_hz: float, target: str = "companion") -> 
         cmd = [sys.executable, "-c", ECHO_SRC, str(port)]
     else:
         cmd = [sys.executable, "-m", "companion", "--autopilot", f"udpin:127.0.0.1:{port}",
-               "--log", logdir, "--link-timeout", "10"]
+               "--log", logdir, "--link-timeout", "10"] + (["--no-rx-nap"] if target == "companion-no-nap" else [])
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     sent: dict[int, float] = {}
     lat: list[float] = []
@@ -277,16 +293,19 @@ def _quiet_profile(logdir: str) -> list[str]:
     return ["--profile", path]
 
 
-def bench_landing(seconds: float, warmup_s: float = 2.0, quiet: bool = False) -> dict[str, float]:
-    """The companion's CPU % of one core and RSS in a real-time landing against sitl-bridge;
-    ``quiet``: with the profile's ``quiet_unused_streams`` (the streams it does not read, off)."""
+def bench_landing(seconds: float, warmup_s: float = 2.0, quiet: bool = False, nap: bool = True) -> dict[str, float]:
+    """The companion's CPU % of one core, wake-ups a second and RSS in a real-time landing against
+    sitl-bridge; ``quiet``: with the profile's ``quiet_unused_streams`` (the streams it does not
+    read, off); ``nap``: False runs it with ``--no-rx-nap`` (a wake-up per datagram,
+    :mod:`companion.daemon_nap`)."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     logdir = tempfile.mkdtemp(prefix="bench_companion_rt_")
     comp = subprocess.Popen([sys.executable, "-m", "companion", "--autopilot", f"udpin:127.0.0.1:{port}",
                              "--log", logdir, "--link-timeout", "30", "--autopilot-type", "px4",
-                             "--max-time", str(seconds + 120)] + (_quiet_profile(logdir) if quiet else []),
+                             "--max-time", str(seconds + 120)] + (_quiet_profile(logdir) if quiet else [])
+                            + ([] if nap else ["--no-rx-nap"]),
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     time.sleep(0.5)
     sim = subprocess.Popen([sys.executable, "-m", "sitl_bridge", "--clock", "realtime", "--url",
@@ -305,19 +324,20 @@ def bench_landing(seconds: float, warmup_s: float = 2.0, quiet: bool = False) ->
                 pass
         time.sleep(warmup_s)
         rows0 = _rows(ticks_csv)
-        cpu0, w0 = _proc_cpu_s(comp.pid), time.perf_counter()
+        cpu0, w0, wk0 = _proc_cpu_s(comp.pid), time.perf_counter(), _proc_wakes(comp.pid)
         sim0 = _proc_cpu_s(sim.pid)
         rss = []
         while time.perf_counter() - w0 < seconds and comp.poll() is None:
             time.sleep(0.5)
             rss.append(_proc_rss_mb(comp.pid))
         cpu1, w1, sim1 = _proc_cpu_s(comp.pid), time.perf_counter(), _proc_cpu_s(sim.pid)
+        wk1 = _proc_wakes(comp.pid)
         rows1 = _rows(ticks_csv)
     finally:
         _stop(sim)
         _stop(comp)
     ticks = max(rows1 - rows0, 1)
-    return {"cpu_pct": 100.0 * (cpu1 - cpu0) / (w1 - w0), "rss_mb": float(np.nanmax(rss)) if rss else math.nan,
+    return {"cpu_pct": 100.0 * (cpu1 - cpu0) / (w1 - w0), "wakes_s": (wk1 - wk0) / (w1 - w0), "rss_mb": float(np.nanmax(rss)) if rss else math.nan,
             "sim_cpu_pct": 100.0 * (sim1 - sim0) / (w1 - w0), "tick_hz": ticks / (w1 - w0),
             "cpu_per_tick_us": 1e6 * (cpu1 - cpu0) / ticks, "log_dir": logdir}
 
@@ -336,7 +356,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--latency-seconds", type=float, default=20.0, help="seconds of 50 Hz loopback traffic [20]")
     ap.add_argument("--rate", type=float, default=50.0, help="telemetry rate of the fake autopilot (Hz) [50]")
     ap.add_argument("--skip-latency", action="store_true")
-    ap.add_argument("--repeats", type=int, default=3, help="echo / companion alternations (medians) [3]")
+    ap.add_argument("--repeats", type=int, default=3, help="alternations of the variants (medians) [3]")
     ap.add_argument("--landing-seconds", type=float, default=30.0,
                     help="wall seconds of the real-time landing (CPU); 0 skips it [30]")
     ap.add_argument("--skip-control", action="store_true")
@@ -355,42 +375,47 @@ def main(argv: list[str] | None = None) -> int:
               f"(+{ce['median_us'] - c['median_us']:.1f} us; target <= +30 us)   batch 500 {ce['batch500_median_us']:7.1f} us")
     if not args.skip_latency:
         load0 = cpu_busy()
-        runs: dict[str, list[dict[str, float]]] = {"echo": [], "companion": []}
+        targets = ("echo", "companion", "companion-no-nap")
+        runs: dict[str, list[dict[str, float]]] = {t: [] for t in targets}
         for _ in range(args.repeats):
-            for target in ("echo", "companion"):
+            for target in targets:  # alternated: a change of the machine's load moves all three
                 r = bench_latency(args.latency_seconds, args.rate, target)
                 runs[target].append(r)
-                print(f"  {target:9s} latency median {r['median_us']:7.1f} us  p99 {r['p99_us']:7.1f} us  "
+                print(f"  {target:16s} latency median {r['median_us']:7.1f} us  p99 {r['p99_us']:7.1f} us  "
                       f"max {r['max_us']:8.1f} us  ({int(r['samples'])} frames)  CPU {r['cpu_pct']:5.1f} % "
                       f"of one core = {r['cpu_per_frame_us']:5.0f} us per frame answered  RSS {r['rss_mb']:5.1f} MB")
         med = {t: {k: float(np.median([r[k] for r in rs])) for k in ("median_us", "p99_us", "cpu_pct", "rss_mb", "cpu_per_frame_us")}
                for t, rs in runs.items()}
-        e, cpn = med["echo"], med["companion"]
+        e = med["echo"]
         print(f"loopback latency LOCAL_POSITION_NED -> SET_ATTITUDE_TARGET (medians of {args.repeats} runs of "
               f"{args.latency_seconds:g} s at {args.rate:g} Hz; {load_since(load0)}):")
         print(f"  bare pymavlink echo: median {e['median_us']:7.1f} us  p99 {e['p99_us']:7.1f} us  "
               f"CPU {e['cpu_pct']:.1f} % ({e['cpu_per_frame_us']:.0f} us per frame)  RSS {e['rss_mb']:.0f} MB")
-        print(f"  companion:           median {cpn['median_us']:7.1f} us  p99 {cpn['p99_us']:7.1f} us  "
-              f"CPU {cpn['cpu_pct']:.1f} % ({cpn['cpu_per_frame_us']:.0f} us per frame)  RSS {cpn['rss_mb']:.0f} MB")
-        print(f"  RATIO companion/echo: p99 {cpn['p99_us'] / e['p99_us']:.2f}x (target <= 3)   "
-              f"median {cpn['median_us'] / e['median_us']:.2f}x (target <= 2)   "
-              f"CPU per frame {cpn['cpu_per_frame_us'] / max(e['cpu_per_frame_us'], 1e-9):.1f}x")
+        for t, label in (("companion", "companion:"), ("companion-no-nap", "--no-rx-nap:")):
+            cpn = med[t]
+            print(f"  {label:20s} median {cpn['median_us']:7.1f} us  p99 {cpn['p99_us']:7.1f} us  "
+                  f"CPU {cpn['cpu_pct']:.1f} % ({cpn['cpu_per_frame_us']:.0f} us per frame)  RSS {cpn['rss_mb']:.0f} MB")
+            print(f"    RATIO to the echo: p99 {cpn['p99_us'] / e['p99_us']:.2f}x (target <= 3)   "
+                  f"median {cpn['median_us'] / e['median_us']:.2f}x (target <= 2)   "
+                  f"CPU per frame {cpn['cpu_per_frame_us'] / max(e['cpu_per_frame_us'], 1e-9):.1f}x")
     if args.landing_seconds > 0:
         load0 = cpu_busy()
-        n = max(1, min(args.repeats, 2))
-        both: dict[bool, list[dict[str, float]]] = {False: [], True: []}
-        for _ in range(n):  # alternated, so that a change of the machine's load moves both
-            for quiet in (False, True):
-                both[quiet].append(bench_landing(args.landing_seconds, quiet=quiet))
+        n = max(1, args.repeats)
+        variants = {"defaults": {}, "--no-rx-nap (the wake per datagram)": {"nap": False},
+                    "quiet_unused_streams: true": {"quiet": True}}
+        both: dict[str, list[dict[str, float]]] = {v: [] for v in variants}
+        for _ in range(n):  # alternated, so that a change of the machine's load moves all
+            for v, kw in variants.items():
+                both[v].append(bench_landing(args.landing_seconds, **kw))
         print(f"real-time landing ({n} x {args.landing_seconds:g} s wall each, sitl-bridge --clock realtime, "
               f"logs on; {load_since(load0)}):")
-        for quiet, ls in both.items():
-            m = {k: float(np.median([r[k] for r in ls])) for k in ("cpu_pct", "rss_mb", "sim_cpu_pct", "tick_hz",
-                                                                   "cpu_per_tick_us")}
+        for v, ls in both.items():
+            m = {k: float(np.median([r[k] for r in ls])) for k in ("cpu_pct", "wakes_s", "rss_mb", "sim_cpu_pct",
+                                                                   "tick_hz", "cpu_per_tick_us")}
             each = ", ".join(f"{r['cpu_pct']:.1f}" for r in ls)
-            print(f"  {'quiet_unused_streams: true' if quiet else 'the paper profile'}:")
-            print(f"    companion CPU {m['cpu_pct']:.1f} % of one core (runs {each})  RSS {m['rss_mb']:.0f} MB  "
-                  f"at {m['tick_hz']:.1f} ticks/s (sitl-bridge {m['sim_cpu_pct']:.0f} %)")
+            print(f"  {v}:")
+            print(f"    companion CPU {m['cpu_pct']:.1f} % of one core (runs {each})  {m['wakes_s']:.0f} wake-ups/s  "
+                  f"RSS {m['rss_mb']:.0f} MB  at {m['tick_hz']:.1f} ticks/s (sitl-bridge {m['sim_cpu_pct']:.0f} %)")
             print(f"    companion CPU per tick {m['cpu_per_tick_us']:.0f} us -> at 50 Hz "
                   f"{m['cpu_per_tick_us'] * 50e-4:.1f} % of one core (target <= 5; the projection counts when a "
                   f"loaded machine keeps the simulator below real time)")

@@ -78,3 +78,62 @@ def test_asked_once_after_the_set_up_each_stream_off() -> None:
     sent = [int(m.param1) for m in conn.sent if m.get_type() == "COMMAND_LONG"]
     assert sent == list(UNUSED_STREAM_IDS)
     assert all(tx.ok for tx in hook.requests)
+
+
+def _quiet_profile(tmp_path: Any, on: bool) -> str:
+    from companion.profile import PAPER_PROFILE_PATH
+
+    path = tmp_path / "profile.yaml"
+    path.write_text(PAPER_PROFILE_PATH.read_text() + f"\nquiet_unused_streams: {'true' if on else 'false'}\n")
+    return str(path)
+
+
+def _service_requests(monkeypatch: Any, tmp_path: Any, on: bool) -> tuple[list[Any], list[Any]]:
+    """``companion --service`` as its command line wires it (companion.service_cli), on a fake
+    link: the commands sent at a loop iteration before and after the service's set-up is done."""
+    from companion import cli
+    from companion.daemon import ExitCode
+    from companion.service import LandingService
+    from companion.service_cli import run_service
+
+    args = cli.build_parser().parse_args(["--service", "--autopilot", "udpin:127.0.0.1:14550", "--no-log",
+                                          "--profile", _quiet_profile(tmp_path, on)])
+    loaded = cli._load(args)
+    conn = Conn()
+    conn.close = lambda: None  # type: ignore[attr-defined]
+    link = CompanionLink(Transport(conn), None, LinkConfig(), clock=lambda: 5.0)
+    monkeypatch.setattr("companion.link_open.open_link", lambda *_a, **_k: link)
+    seen: list[list[Any]] = []
+
+    def run(self: LandingService, max_wall_s: float | None = None) -> ExitCode:
+        self.link.service(5.0)
+        seen.append(commands(conn))
+        self.prep.setup_done = True
+        self.link.service(5.0)
+        self.link.service(5.0)
+        seen.append(commands(conn))
+        return ExitCode.LANDED
+
+    monkeypatch.setattr(LandingService, "run", run)
+    import gc
+
+    threshold = gc.get_threshold()
+    try:
+        assert run_service(args, loaded) == 0
+    finally:  # run_service tunes the collector for its process: this one's back as it was
+        gc.unfreeze()
+        gc.set_threshold(*threshold)
+    return seen[0], seen[1]
+
+
+def test_the_service_asks_once_its_set_up_is_done(monkeypatch: Any, tmp_path: Any) -> None:
+    """The service daemon honours the option as the one-shot daemon (companion.link_open)."""
+    before, after = _service_requests(monkeypatch, tmp_path, on=True)
+    assert not before
+    assert [(m.command, int(m.param1), m.param2) for m in after] == [
+        (MAV_CMD_SET_MESSAGE_INTERVAL, UNUSED_STREAM_IDS[0], -1.0)]  # the first; the rest queued behind it
+
+
+def test_the_service_without_the_option_asks_nothing(monkeypatch: Any, tmp_path: Any) -> None:
+    before, after = _service_requests(monkeypatch, tmp_path, on=False)
+    assert not before and not after
