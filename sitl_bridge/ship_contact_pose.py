@@ -3,8 +3,9 @@
 :func:`contact_pose` is what the batch contact (:mod:`sitl_bridge.ship_kernel`) reads over a
 chunk's K steps: the deck's rotation and body rates and the centre of motion's position and
 velocity (the kernel puts the lever arm in itself), by the formulas of
-:func:`sitl_bridge.ship_pad.pad_pose` on one contiguous (K, B) array per component, with the
-sines of roll, pitch and the wave yaw as their Taylor polynomials, the cosines as
+:func:`sitl_bridge.ship_pad.pad_pose` on one (K, B) array (a view of the motions) per component,
+with the sines of roll, pitch and the wave yaw as their Taylor polynomials (only the terms the
+chunk's largest angle needs: :func:`_n_terms`), the cosines as
 ``sqrt(1 - sin^2)`` (those angles stay far below ``SMALL_ANGLE_RAD``, 46 deg; beyond it numpy's
 functions) and the heading's by the angle sum with the mean course: no transcendental function
 of a (K, B) array (the reference takes six, which were 40 % of this pose's time at B = 500).
@@ -34,15 +35,37 @@ _SIN_TAYLOR = tuple((-1.0) ** k / float(np.prod(np.arange(1, 2 * k + 2))) for k 
 """The coefficients of x, x^3, ..., x^15 of sin x: the remainder is below x^17 / 17! < 1e-16 at
 0.8 rad, under the rounding of the sum."""
 
+_TAYLOR_TOL = 0.8 ** 17 / float(np.prod(np.arange(1, 18)))
+"""The first omitted term's bound at 0.8 rad (6e-17): :func:`_sin_cos` takes the fewest terms
+whose first omitted term at the arrays' largest |angle| stays under it (the same accuracy; at
+0.06 rad four terms instead of eight, at 1e-8 rad one)."""
+
+
+def _n_terms(a_max: float) -> int:
+    """How many of :data:`_SIN_TAYLOR`'s terms sin reaches within :data:`_TAYLOR_TOL` up to ``a_max``."""
+    for m in range(1, len(_SIN_TAYLOR)):
+        if a_max ** (2 * m + 1) * abs(_SIN_TAYLOR[m]) <= _TAYLOR_TOL:
+            return m
+    return len(_SIN_TAYLOR)
+
 
 def _sin_cos(a: Array) -> tuple[Array, Array]:
     """(sin a, cos a) of small angles (module docstring): Horner's scheme in a^2 on whole
     arrays costs a third of numpy's sine here."""
-    if a.size and float(np.abs(a).max()) > SMALL_ANGLE_RAD:
+    a_max = float(max(a.max(), -a.min())) if a.size else 0.0
+    if a_max > SMALL_ANGLE_RAD:
         return np.sin(a), np.cos(a)
+    m = _n_terms(a_max)
+    if m == 1:  # sin a = a within the tolerance (|a| under 7e-6: head seas' roll and yaw)
+        s = np.array(a, dtype=float)
+        c = np.multiply(s, s)
+        np.subtract(1.0, c, out=c)
+        np.sqrt(c, out=c)
+        return s, c
     x2 = np.multiply(a, a)
-    s = np.full_like(a, _SIN_TAYLOR[-1])
-    for coef in _SIN_TAYLOR[-2::-1]:
+    s = np.multiply(x2, _SIN_TAYLOR[m - 1])  # Horner in a^2 from the last term kept
+    np.add(s, _SIN_TAYLOR[m - 2], out=s)
+    for coef in _SIN_TAYLOR[m - 3::-1] if m > 2 else ():
         np.multiply(s, x2, out=s)
         np.add(s, coef, out=s)
     np.multiply(s, a, out=s)
@@ -86,14 +109,15 @@ def contact_pose(track: ShipTrack, t_s: Array, motion: tuple[Array, Array], leve
     o = (buffers or PoseBuffers()).get(k_n, b)
     pos2, vel2, _, psi0 = track.mean(t_s)
     r_turn = track.turn_rate_rad_s
-    su, sw, hv, ph, th, yw = (np.ascontiguousarray(val[:, i]) for i in range(6))
-    sud, swd, hvd, phd, thd, ywd = (np.ascontiguousarray(der[:, i]) for i in range(6))
+    su, sw, hv, ph, th, yw = (val[:, i] for i in range(6))  # (K, B) views, rows contiguous
+    sud, swd, hvd, phd, thd, ywd = (der[:, i] for i in range(6))
     c0, s0 = np.cos(psi0)[:, None], np.sin(psi0)[:, None]
     sf, cf = _sin_cos(ph)
     st, ct = _sin_cos(th)
     sy, cy = _sin_cos(yw)
     cp, sp = c0 * cy - s0 * sy, s0 * cy + c0 * sy  # cos, sin of psi0 + yaw
-    psd = r_turn + ywd
+    straight = r_turn == 0.0  # a straight course: the turn's terms are zero
+    psd = ywd if straight else r_turn + ywd
     rot = o["rot"]
     r = [[rot[:, i, j] for j in range(3)] for i in range(3)]
     mul = np.multiply
@@ -112,14 +136,17 @@ def contact_pose(track: ShipTrack, t_s: Array, motion: tuple[Array, Array], leve
     np.subtract(phd, psd * st, out=wb[:, 0])
     np.add(thd * cf, pct * sf, out=wb[:, 1])
     np.subtract(pct * cf, thd * sf, out=wb[:, 2])
-    ix, iy = sud - r_turn * sw, swd + r_turn * su
+    ix, iy = (sud, swd) if straight else (sud - r_turn * sw, swd + r_turn * su)
     p = o["p"]
     v = o["v"]
-    np.add(pos2[:, 0:1] + c0 * su, -(s0 * sw), out=p[:, 0])
-    np.add(pos2[:, 1:2] + s0 * su, c0 * sw, out=p[:, 1])
+    for out, mean, hx, hy in ((p, pos2, su, sw), (v, vel2, ix, iy)):  # mean + Rz(psi0) (x, y)
+        mul(c0, hx, out=out[:, 0])
+        np.add(out[:, 0], mean[:, 0:1], out=out[:, 0])
+        np.subtract(out[:, 0], s0 * hy, out=out[:, 0])
+        mul(s0, hx, out=out[:, 1])
+        np.add(out[:, 1], mean[:, 1:2], out=out[:, 1])
+        np.add(out[:, 1], c0 * hy, out=out[:, 1])
     np.subtract(-z_g_m, hv, out=p[:, 2])
-    np.add(vel2[:, 0:1] + c0 * ix, -(s0 * iy), out=v[:, 0])
-    np.add(vel2[:, 1:2] + s0 * ix, c0 * iy, out=v[:, 1])
     np.negative(hvd, out=v[:, 2])
     eu = o["euler"]
     eu[:, 0] = ph

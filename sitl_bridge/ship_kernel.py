@@ -16,7 +16,12 @@ not their size, so :class:`FusedShipContact` makes the same quantities with fewe
   reference's ``M (omega - M^T w_b)`` with the product ``M M^T = I`` done;
 - the stick-slip law on the same state arrays (``StickSlip.s``, ``.slipping``) with the
   constant factors folded (``|s| > mu N / k_t`` instead of ``|k_t s| > mu N``) and the limit
-  picked by a table look-up instead of a ``where``.
+  as ``mu_s + slipping (mu_k - mu_s)`` (over ``k_t``) instead of a ``where``;
+- in the world the kernel's buffers leave the cache between steps, so fewer and smaller arrays
+  count as much as fewer calls: the cross products' six products from slices of a (5, 4, B)
+  array holding the components 0, 1, 2, 0, 1 (a ``take`` on (3, 4, B) costs a few
+  multiplications), the sums over the four feet as two additions (not ``add.reduce``), and one
+  scratch array shared by stages whose arrays never live at once.
 
 Same law, same state, another order of the floating-point operations:
 ``tests/sitl_bridge/test_ship_kernel.py`` holds it to the reference at 1e-9 over many steps of
@@ -24,8 +29,6 @@ sticking, slipping and lifting feet. The paper's level pad never comes here.
 """
 
 from __future__ import annotations
-
-from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,9 +41,8 @@ __all__ = ["FusedShipContact"]
 Array = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
-_CROSS = ((1, 2), (2, 0), (0, 1))
 _CROSS_A = np.array([1, 2, 0, 2, 0, 1], dtype=np.intp)  # a x b = a[A[:3]] b[B[:3]] - a[A[3:]] b[B[3:]]
-_CROSS_B = (2, 0, 1, 1, 2, 0)
+_CROSS_B = np.array([2, 0, 1, 1, 2, 0], dtype=np.intp)
 
 class FusedShipContact:
     """The fused contact kernel of B vehicles on their ships' pads (module docstring); it reads
@@ -56,38 +58,44 @@ class FusedShipContact:
         self._cmat_t = np.ascontiguousarray(gear._cmat[perm])
         self._qq_idx = gear._qq_idx
         # feet offsets in the pad's axes, off[c, f] = sum_j M[c, j] r_f[f, j], from M^T row-major
-        # (index 3 j + c = M[c, j]), as off6: the offsets' components in the order 2, 0, 1, 1, 2, 0 (the second factors of the
-        # cross product w x off: its six products in one multiplication)
-        g = np.zeros((24, 9))
-        for row, c in enumerate(_CROSS_B):
+        # (index 3 j + c = M[c, j]); then off6: the components in the order 2, 0, 1, 1, 2, 0 (the
+        # second factors of the cross products w x off and off x f: six products in one multiplication)
+        g = np.zeros((12, 9))
+        for c in range(3):
             for f in range(4):
                 for j in range(3):
-                    g[4 * row + f, 3 * j + c] = feet[f, j]
-        self._gmat6 = g
+                    g[4 * c + f, 3 * j + c] = feet[f, j]
+        self._gmat = g
+        # a cross product's six products by slices, not by a take (slow on (3, 4, B)): the
+        # components 0, 1, 2, 0, 1 of a (5, 4, B) array; rows 1..3 are the components j and
+        # rows 2..4 the components k of (j, k) = (1, 2), (2, 0), (0, 1)
         self._lev_src: Array | None = None
         self._lev_col = np.zeros((3, 1))
         self._k, self._c = gear.stiffness_n_m, gear.damping_n_s_m
         self._r2 = gear.params.pad_radius_m ** 2
         kt = stick.kt
-        self._lim_tab = np.array([stick.mu_s / kt, stick.mu_k / kt])  # by slipping (0/1)
+        self._mus_kt, self._dmu_kt = stick.mu_s / kt, (stick.mu_k - stick.mu_s) / kt  # mu / k_t by slipping (0/1)
         self._muk_kt = stick.mu_k / kt
+        # scratch shared by stages whose arrays do not live at once (a smaller working set in
+        # the cache): sc holds qq2 and qq, then w6 and e6, then p6; g5 then t33 and wn6
+        sc = np.empty((30, b))
+        self._qq2, self._qq, self._w6, self._e6 = sc[0:20], sc[20:30], sc[0:6], sc[6:12]
+        self._p6 = sc[0:24].reshape(6, 4, b)
         self._g5 = np.empty((5, 3, b))
+        g15 = self._g5.reshape(15, b)
+        self._t33, self._wn6 = g15[0:9].reshape(3, 3, b), g15[9:15]
         self._y5 = np.empty((5, 3, b))
-        self._qq2 = np.empty((20, b))
-        self._qq = np.empty((10, b))
-        self._b3 = np.empty((3, b))
         self._vp = np.empty((3, b))
         self._dp = np.empty((3, b))
         self._b1 = np.empty(b)
         self._b1b = np.empty(b)
         self._wn = np.empty((3, b))
-        self._t33 = np.empty((3, 3, b))
-        self._off6 = np.empty((6, 4, b))
-        self._wn6 = np.empty((6, b))
-        self._p6 = np.empty((6, 4, b))
+        self._o5 = np.empty((5, 4, b))  # the feet's offsets in the pad's axes, components 0, 1, 2, 0, 1
+        self._f5 = np.empty((5, 4, b))  # the feet's forces in the pad's axes, the same
+        self._t32 = np.empty((3, 2, b))
+        self._d2 = np.empty((2, b))
+        self._a2 = np.empty((2, b), dtype=bool)
         self._vf = np.empty((3, 4, b))
-        self._f = np.empty((3, 4, b))
-        self._mf = np.empty((3, 4, b))
         self._t4 = np.empty((4, b))
         self._e2 = np.empty((4, b))
         self._lim = np.empty((4, b))
@@ -115,7 +123,7 @@ class FusedShipContact:
         and ``R^T (v - V_pad - w x (x - P_pad))``, with ``P_pad = P + R l``,
         ``V_pad = V + w x R l``)."""
         mul, add, sub = np.multiply, np.add, np.subtract
-        g5, y5, b3 = self._g5, self._y5, self._b3
+        g5, y5 = self._g5, self._y5
         sub(x[0:3], cm_pos, out=g5[0])
         sub(x[3:6], cm_vel, out=g5[1])
         x[6:10].take(self._qq_idx, 0, self._qq2, "clip")
@@ -124,26 +132,30 @@ class FusedShipContact:
         # y5[0] = e, y5[1] = R^T (v - V), y5[2 + j, c] = (R^T R_b)[c, j] = M[c, j]
         np.einsum("ijb,cib->cjb", rot, g5, out=y5)
         e, mt = y5[0], y5[2:5]
-        vp, dp = self._vp, self._dp
-        for i, (j, k) in enumerate(_CROSS):  # vp = R^T (v - V) - w_b x e
-            mul(w_frd[j], e[k], out=b3[i])
-            mul(w_frd[k], e[j], out=self._b1)
-            sub(b3[i], self._b1, out=b3[i])
-        sub(y5[1], b3, out=vp)
+        vp, dp, w6, e6 = self._vp, self._dp, self._w6, self._e6
+        w_frd.take(_CROSS_A, 0, w6)  # vp = R^T (v - V) - w_b x e, the six products in one call
+        e.take(_CROSS_B, 0, e6)
+        mul(w6, e6, out=e6)
+        sub(y5[1], e6[0:3], out=vp)
+        add(vp, e6[3:6], out=vp)
         if lever_frd_m is not self._lev_src:
             self._lev_src = lever_frd_m
             self._lev_col[:, 0] = lever_frd_m
         sub(e, self._lev_col, out=dp)
-        vf, t4, off6 = self._vf, self._t4, self._off6
-        np.matmul(self._gmat6, mt.reshape(9, -1), out=off6.reshape(24, -1))
-        off = (off6[1], off6[2], off6[0])  # the feet's offsets in the pad's axes, by component
-        wn = self._wn  # the relative rate in the pad's axes: M omega - w_b
-        mul(mt, x[10:13][:, None, :], out=self._t33)
-        add.reduce(self._t33, axis=0, out=wn)
+        vf, t4, o5, f5, t32 = self._vf, self._t4, self._o5, self._f5, self._t32
+        np.matmul(self._gmat, mt.reshape(9, -1), out=o5[0:3].reshape(12, -1))  # the feet's offsets, pad axes
+        o5[3:5] = o5[0:2]
+        off = o5[0:3]
+        wn, t33 = self._wn, self._t33  # the relative rate in the pad's axes: M omega - w_b
+        mul(mt, x[10:13][:, None, :], out=t33)
+        add(t33[0], t33[1], out=wn)
+        add(wn, t33[2], out=wn)
         sub(wn, w_frd, out=wn)
-        wn.take(_CROSS_A, 0, self._wn6)  # the feet's velocity relative to the deck: vp + wn x off
-        mul(self._wn6[:, None, :], off6, out=self._p6)
-        sub(self._p6[:3], self._p6[3:], out=vf)
+        wn6, p6 = self._wn6, self._p6  # the feet's velocity relative to the deck: vp + wn x off
+        wn.take(_CROSS_A, 0, wn6)
+        mul(wn6[0:3, None, :], o5[2:5], out=p6[0:3])
+        mul(wn6[3:6, None, :], o5[1:4], out=p6[3:6])
+        sub(p6[0:3], p6[3:6], out=vf)
         add(vf, vp[:, None, :], out=vf)
         on, b1 = self._on, self._b1
         mul(dp[0], dp[0], out=b1)
@@ -160,21 +172,27 @@ class FusedShipContact:
         add(n, t4, out=n)
         np.maximum(n, 0.0, out=n)
         mul(n, act, out=n)
-        f = self._f
-        self._friction(n, vf[0:2], act, f[0:2])
-        np.negative(n, out=f[2])
-        add.reduce(f, axis=1, out=self._fp)
-        mf = self._mf
-        for i, (j, k) in enumerate(_CROSS):  # the moment about the centre of mass, pad axes
-            mul(off[j], f[k], out=mf[i])
-            mul(off[k], f[j], out=t4)
-            sub(mf[i], t4, out=mf[i])
-        add.reduce(mf, axis=1, out=self._mn)
-        mul(mt, self._mn[None, :, :], out=self._t33)  # into FRD: M^T m
-        add.reduce(self._t33, axis=1, out=moment_out)
+        f = f5[0:3]
+        self._friction(n, vf[0:2], act, f5[0:2])
+        np.negative(n, out=f5[2])
+        add(f[:, 0:2], f[:, 2:4], out=t32)  # the sums over the four feet as two additions
+        add(t32[:, 0], t32[:, 1], out=self._fp)
+        f5[3:5] = f5[0:2]  # the moment about the centre of mass, pad axes: off[j] f[k] - off[k] f[j]
+        mul(o5[1:4], f5[2:5], out=p6[3:6])
+        mul(o5[2:5], f5[1:4], out=p6[0:3])
+        sub(p6[3:6], p6[0:3], out=p6[3:6])
+        add(p6[3:6, 0:2], p6[3:6, 2:4], out=t32)
+        add(t32[:, 0], t32[:, 1], out=self._mn)
+        mul(mt, self._mn[None, :, :], out=t33)  # into FRD: M^T m
+        add(t33[:, 0], t33[:, 1], out=moment_out)
+        add(moment_out, t33[:, 2], out=moment_out)
         np.einsum("ijb,jb->ib", rot, self._fp, out=force_out)
-        pen = np.where(on, delta.max(axis=0), -np.inf)
-        return cast(BoolArray, act.any(axis=0)), pen, vp[2].copy()
+        d2, a2 = self._d2, self._a2  # the deepest foot and "any foot touching", by pairs
+        np.maximum(delta[0:2], delta[2:4], out=d2)
+        np.maximum(d2[0], d2[1], out=b1)
+        pen = np.where(on, b1, -np.inf)
+        np.logical_or(act[0:2], act[2:4], out=a2)
+        return np.logical_or(a2[0], a2[1]), pen, vp[2].copy()
 
     def _friction(self, n: Array, u2: Array, act: NDArray[np.bool_], g2: Array) -> None:
         """:meth:`sitl_bridge.ship_gear.StickSlip.friction_into_pair` (the same law and state):
@@ -191,7 +209,8 @@ class FusedShipContact:
         mul(s, s, out=t2)
         add(t2[0], t2[1], out=e2)
         np.sqrt(e2, out=e2)  # |s|
-        self._lim_tab.take(slipping.view(np.uint8), out=lim)  # mu / k_t by the state
+        mul(slipping, self._dmu_kt, out=lim)  # mu / k_t by the state
+        add(lim, self._mus_kt, out=lim)
         mul(lim, n, out=lim)
         np.greater(e2, lim, out=slip)
         mul(u2, u2, out=t2)

@@ -204,9 +204,10 @@ class WorldShip:
             t: Array = t0 + self.dt_s * np.arange(n + 1, dtype=float)
             if self.batch == 1:  # B = 1 runs self._one; this pose only for the float reference
                 return self._pose(t, val, der, dd)
-            # what the batch contact reads: the lean pose (no acceleration, no quaternion)
-            shape = (t.size, N_CHANNELS, self.batch)
-            return contact_pose(self.track, t, (val.reshape(shape), der.reshape(shape)),
+            # what the batch contact reads: the lean pose (no acceleration, no quaternion) at
+            # the steps it runs, 0..n - 1 (the chunk's end n is the next chunk's step 0)
+            shape = (n, N_CHANNELS, self.batch)
+            return contact_pose(self.track, t[:n], (val[:n].reshape(shape), der[:n].reshape(shape)),
                                 self.lever_frd_m, self.z_g_m, self._pose_buffers)
 
         self.contact.set_source(make_pose)

@@ -7,7 +7,7 @@ import numpy as np
 from companion.params import load_vehicle
 from sitl_bridge.gear import ContactParams
 from sitl_bridge.ship import ShipTrack, ship_preset
-from sitl_bridge.ship_contact_pose import SMALL_ANGLE_RAD, _sin_cos, contact_pose
+from sitl_bridge.ship_contact_pose import SMALL_ANGLE_RAD, _n_terms, _sin_cos, contact_pose
 from sitl_bridge.ship_pad import ShipContact, pad_pose
 
 LEVER = np.array([-45.0, 3.0, -3.5])
@@ -90,6 +90,14 @@ def test_the_contact_pose_is_the_full_pose_within_1e12_where_made() -> None:
                 assert np.all(np.isnan(got)), f  # not made: the kernel works from the centre of motion
             else:
                 np.testing.assert_allclose(got, ref, rtol=0.0, atol=1e-12, err_msg=f)
+    # head seas: no roll, no wave yaw (their sines are the angles themselves), pitch only
+    v1 = v.copy()
+    v1[:, 3] *= 1e-12
+    v1[:, 5] = 0.0
+    lean = contact_pose(track, t, (v1, d), LEVER, 1.5)
+    full = pad_pose(track, t, (v1, d, a), LEVER, 1.5)
+    for f in ("rot_deck_to_ned", "omega_frd_rad_s", "ship_pos_ned_m", "ship_vel_ned_m_s", "euler_rad"):
+        np.testing.assert_allclose(getattr(lean, f), getattr(full, f), rtol=0.0, atol=1e-12, err_msg=f)
     # beyond the small-angle bound the cosines are the cosines (a capsizing roll of 1.5 rad)
     v2 = v.copy()
     v2[:, 3] = 1.5
@@ -102,6 +110,13 @@ def test_the_small_angle_sine_and_cosine_are_numpys() -> None:
     s, c = _sin_cos(a)
     np.testing.assert_allclose(s, np.sin(a), rtol=0.0, atol=3e-16)
     np.testing.assert_allclose(c, np.cos(a), rtol=0.0, atol=3e-16)
+    # the fewer terms of smaller angles (the largest |angle| sets how many): the same accuracy
+    for a_max in (0.3, 0.06, 1e-3, 5e-6, 1e-9, 1e-16, 0.0):
+        a = np.linspace(-a_max, a_max, 2001).reshape(1, -1)
+        s, c = _sin_cos(a)
+        np.testing.assert_allclose(s, np.sin(a), rtol=0.0, atol=3e-16, err_msg=str(a_max))
+        np.testing.assert_allclose(c, np.cos(a), rtol=0.0, atol=3e-16, err_msg=str(a_max))
+    assert [_n_terms(a) for a in (SMALL_ANGLE_RAD, 0.06, 1e-9)] == [8, 4, 1]
     big = np.array([[0.1, SMALL_ANGLE_RAD + 0.5, -3.0]])  # beyond the bound: numpy's own
     s, c = _sin_cos(big)
     assert np.array_equal(s, np.sin(big)) and np.array_equal(c, np.cos(big))
