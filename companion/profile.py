@@ -160,6 +160,7 @@ class LandingProfile:
     approach_speed_m_s: float = param("m/s", default=0.0, ge=0.0, doc="mean speed of each approach leg relative to the deck (0: lateral_transfer_speed_m_s)")
     approach_hold_s: float = param("s", default=3.0, ge=0.0, doc="station-keeping at the approach point (longer if the heading needs longer to turn to the ship's at align_heading_rate_deg_s)")
     touchdown_height_bias_m: float = param("m", default=0.0, ge=0.0, doc="contact zone widened by the autopilot's vertical position error, which the deck's data cannot remove (PX4: ~0.2 m); 0: the paper's zone")
+    deck_limits_commit_height_m: float = param("m", default=0.0, ge=0.0, doc="deck limits: once the descent's reference (eq. 33) is below this height above the pad, at the latest when the final sink begins, the descent is committed and the deck limits no longer wave it off: a climb from there cannot clear a rising deck before it meets the gear (docs/world.md, the deck strikes in HOLD); 0: never committed, the paper's")
 
     def validate(self) -> str | None:
         if self.final_height_m >= self.hover_height_m:

@@ -23,7 +23,8 @@ the margin (``V > 1 + wave_off_v_margin``) for ``wave_off_persist_s``; no contac
 touchdown rule, ``touchdown_rule: predicted``); that rule finding no touchdown window within
 ``touchdown_max_wait_s`` (``docs/control.md``); the deck's largest roll or pitch over
 ``deck_limit_window_s`` above the profile's deck limits (``deck_max_roll_deg``,
-``deck_max_pitch_deg``; at t0: no descent, during one: a wave-off). A wave-off climbs to the safe height on the
+``deck_max_pitch_deg``; at t0: no descent, during one: a wave-off, until the descent is committed below
+``deck_limits_commit_height_m``, :func:`descent_commit_time_s`). A wave-off climbs to the safe height on the
 vehicle's own state; it then retries (CLIMB) while attempts remain and the deck is fresh, or
 holds (HOLD) otherwise. Losing the offboard mode or the arming in flight ends the companion's
 command (FAILED): someone else (pilot, ground station, the autopilot's failsafe) has the vehicle.
@@ -251,7 +252,7 @@ def transition(phase: Phase, inp: Inputs, profile: LandingProfile) -> tuple[Phas
                                     f"{1.0 + p.wave_off_v_margin:g} for {inp.v_excess_s:.2f} s")
         if inp.touchdown_missed:
             return Phase.WAVE_OFF, f"no touchdown window within {p.touchdown_max_wait_s:g} s"
-        if inp.deck_over_limits:
+        if inp.deck_over_limits and inp.track_time_s < descent_commit_time_s(p, inp.track_duration_s):
             return Phase.WAVE_OFF, f"deck limits: {inp.deck_over_limits}"
         if inp.track_time_s > inp.track_duration_s + p.descent_duration_s + p.descent_timeout_s + inp.touchdown_wait_s:
             return Phase.WAVE_OFF, "no contact at the end of the descent"
@@ -269,6 +270,26 @@ def transition(phase: Phase, inp: Inputs, profile: LandingProfile) -> tuple[Phas
         return stay
 
     return stay  # HOLD: stays until stopped or the link is lost
+
+
+def descent_commit_time_s(profile: LandingProfile, track_duration_s: float) -> float:
+    """The track time from which a descent is committed to the deck: the deck limits no longer
+    wave it off (``deck_limits_commit_height_m`` > 0; ``inf``: never, the paper's). Eq. 33 passes
+    that height above the pad (``pad_above_deck_m``) at ``t0 + dt (ln(s / (1 - s)) + 6) / 12``,
+    ``s = (H0 - h) / (H0 - Hf)``; at the latest when the final sink begins (``final_sink_height_m``),
+    below which the reference leaves eq. 33. Near the deck a wave-off's climb cannot clear a rising
+    deck before it meets the gear, so a contact there would be a deck strike (docs/world.md)."""
+    c = float(getattr(profile, "deck_limits_commit_height_m", 0.0))
+    if c <= 0.0:
+        return math.inf
+    h = float(profile.pad_above_deck_m) + max(c, float(profile.final_sink_height_m))
+    h0, hf = float(profile.hover_height_m), float(profile.final_height_m)
+    s = (h0 - h) / (h0 - hf)
+    if s <= 0.0:
+        return -math.inf  # at or above the hover height: committed from the start of the descent
+    if s >= 1.0:
+        return math.inf  # at or below eq. 33's floor: never reached
+    return float(track_duration_s) + float(profile.descent_duration_s) * (math.log(s / (1.0 - s)) + 6.0) / 12.0
 
 
 def _link_lost(inp: Inputs, p: LandingProfile) -> tuple[Phase, str]:

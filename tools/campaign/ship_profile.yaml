@@ -113,3 +113,4 @@ deck_max_roll_deg: 5.0
 deck_max_pitch_deg: 3.0
 deck_limit_window_s: 10.0
 pad_accel_lead_s: 0.3           # the pad's acceleration fed forward 0.3 s ahead (docs/control.md section 11: beam seas)
+deck_limits_commit_height_m: 0.5 # below 0.5 m above the pad the descent is committed: no deck-limits wave-off (docs/world.md, the deck strikes in HOLD)
