@@ -5,7 +5,8 @@ companion as processes) while a separate pymavlink ground station (``gcs_station
 on PORT and sends its own HEARTBEAT (sysid 255) once a second, as QGroundControl does. The
 ground station must get the autopilot's HEARTBEAT and streams, every phase transition's
 STATUSTEXT the companion sent (``run.json`` transitions: ``"<PHASE>: <reason>"``, forwarded by
-the persona's firmware routing) and the companion's NAMED_VALUE_FLOAT ``ell_*`` and its
+the persona's firmware routing; with ArduPilot, which forwards a broadcast only to a channel with
+a learned route, the first one may precede the station's route) and the companion's NAMED_VALUE_FLOAT ``ell_*`` and its
 NAMED_VALUE_INT ``rx_bad``. ArduPilot's router also forwards the ground station's HEARTBEAT to
 the companion, which must count it as ignored input, not bad input.
 """
@@ -77,8 +78,17 @@ def test_ground_station_sees_the_autopilot_and_the_companions_messages(tmp_path,
     texts = gcs["texts"][comp[0]]
     transitions = run["transitions"]
     assert transitions and transitions[-1][2] == "DONE", context
-    for _t, _old, new, reason in transitions:
-        want = f"{new}: {reason}".encode()[:STATUSTEXT_LEN].decode("utf-8", "ignore")
+    wants = [f"{new}: {reason}".encode()[:STATUSTEXT_LEN].decode("utf-8", "ignore")
+             for _t, _old, new, reason in transitions]
+    if persona == "ardupilot":
+        # ArduPilot forwards a broadcast only to a channel with a learned route
+        # (MAVLink_routing::check_and_forward, sitl_bridge/gcs.py): the companion's first STATUSTEXT
+        # can precede the ground station's first HEARTBEAT at the autopilot, which the station
+        # sends as soon as it hears the autopilot. At most that first one may be lost.
+        first = next((i for i, w in enumerate(wants) if w in texts), len(wants))
+        assert first <= 1, (wants, context)
+        wants = wants[first:]
+    for want in wants:
         assert want in texts, (want, context)
     named = gcs["named"][comp[0]]
     for name in ("ell_V", "ell_e1", "ell_e2"):

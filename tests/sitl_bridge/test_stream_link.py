@@ -244,7 +244,11 @@ def test_pty_cable_ends_are_raw_at_the_nominal_baud():
                     got += os.read(b, 64)
                 except BlockingIOError:
                     time.sleep(0.005)
-            assert got == b"\r\n\x00\xfd" and cable.bytes_moved[0] == 4
+            assert got == b"\r\n\x00\xfd"
+            # the cable's thread counts a write after it returns: the reader may be first
+            while cable.bytes_moved[0] < 4 and time.monotonic() < end:
+                time.sleep(0.005)
+            assert cable.bytes_moved[0] == 4
         finally:
             os.close(a)
             os.close(b)
