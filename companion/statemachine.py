@@ -279,7 +279,7 @@ def descent_commit_time_s(profile: LandingProfile, track_duration_s: float) -> f
     ``s = (H0 - h) / (H0 - Hf)``; at the latest when the final sink begins (``final_sink_height_m``),
     below which the reference leaves eq. 33. Near the deck a wave-off's climb cannot clear a rising
     deck before it meets the gear, so a contact there would be a deck strike (docs/world.md)."""
-    c = float(getattr(profile, "deck_limits_commit_height_m", 0.0))
+    c = float(profile.deck_limits_commit_height_m)
     if c <= 0.0:
         return math.inf
     h = float(profile.pad_above_deck_m) + max(c, float(profile.final_sink_height_m))

@@ -58,18 +58,16 @@ def _sin_cos(a: Array) -> tuple[Array, Array]:
     m = _n_terms(a_max)
     if m == 1:  # sin a = a within the tolerance (|a| under 7e-6: head seas' roll and yaw)
         s = np.array(a, dtype=float)
-        c = np.multiply(s, s)
-        np.subtract(1.0, c, out=c)
-        np.sqrt(c, out=c)
-        return s, c
-    x2 = np.multiply(a, a)
-    s = np.multiply(x2, _SIN_TAYLOR[m - 1])  # Horner in a^2 from the last term kept
-    np.add(s, _SIN_TAYLOR[m - 2], out=s)
-    for coef in _SIN_TAYLOR[m - 3::-1] if m > 2 else ():
-        np.multiply(s, x2, out=s)
-        np.add(s, coef, out=s)
-    np.multiply(s, a, out=s)
-    c = np.multiply(s, s, out=x2)
+        c = np.empty_like(s)
+    else:
+        x2 = np.multiply(a, a)
+        s = np.full_like(a, _SIN_TAYLOR[m - 1])  # Horner in a^2 from the last term kept
+        for coef in _SIN_TAYLOR[m - 2::-1]:
+            np.multiply(s, x2, out=s)
+            np.add(s, coef, out=s)
+        np.multiply(s, a, out=s)
+        c = x2
+    np.multiply(s, s, out=c)
     np.subtract(1.0, c, out=c)
     np.sqrt(c, out=c)
     return s, c

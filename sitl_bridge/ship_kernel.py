@@ -58,17 +58,13 @@ class FusedShipContact:
         self._cmat_t = np.ascontiguousarray(gear._cmat[perm])
         self._qq_idx = gear._qq_idx
         # feet offsets in the pad's axes, off[c, f] = sum_j M[c, j] r_f[f, j], from M^T row-major
-        # (index 3 j + c = M[c, j]); then off6: the components in the order 2, 0, 1, 1, 2, 0 (the
-        # second factors of the cross products w x off and off x f: six products in one multiplication)
+        # (index 3 j + c = M[c, j]), into rows 0..2 of o5 (step)
         g = np.zeros((12, 9))
         for c in range(3):
             for f in range(4):
                 for j in range(3):
                     g[4 * c + f, 3 * j + c] = feet[f, j]
         self._gmat = g
-        # a cross product's six products by slices, not by a take (slow on (3, 4, B)): the
-        # components 0, 1, 2, 0, 1 of a (5, 4, B) array; rows 1..3 are the components j and
-        # rows 2..4 the components k of (j, k) = (1, 2), (2, 0), (0, 1)
         self._lev_src: Array | None = None
         self._lev_col = np.zeros((3, 1))
         self._k, self._c = gear.stiffness_n_m, gear.damping_n_s_m
@@ -90,6 +86,9 @@ class FusedShipContact:
         self._b1 = np.empty(b)
         self._b1b = np.empty(b)
         self._wn = np.empty((3, b))
+        # a cross product's six products by slices, not by a take (slow on (3, 4, B)): the
+        # components 0, 1, 2, 0, 1 of a (5, 4, B) array; rows 1..3 are the components j and
+        # rows 2..4 the components k of (j, k) = (1, 2), (2, 0), (0, 1)
         self._o5 = np.empty((5, 4, b))  # the feet's offsets in the pad's axes, components 0, 1, 2, 0, 1
         self._f5 = np.empty((5, 4, b))  # the feet's forces in the pad's axes, the same
         self._t32 = np.empty((3, 2, b))
